@@ -1,0 +1,92 @@
+"""The 6-axis force/torque sensor: gravity compensation and the sensor model.
+
+Sign convention (what every consumer of hexdoor sees)
+-----------------------------------------------------
+The sensor site ``ft_sensor`` is mounted with its axes along the paper's RCS
+(X right, Y up, Z back).  :func:`contact_wrench` turns MuJoCo's raw reading
+(the wrench the robot body exerts on the tool, see MuJoCo's ``force`` and
+``torque`` sensors) into the **wrench the environment exerts on the tool**,
+in RCS axes, torque about the sensor origin, with the tool's own weight
+removed.  Pushing the door forward (along ``-Z_R``) therefore reads a positive
+``F_z``: the door pushes the tool back.  Pressing the lever down reads a
+positive ``F_y``.  Tool inertia while the body accelerates is not compensated
+(a real robot cannot do it exactly either); it shows up as a small
+pseudo-noise.
+
+The sensor model adds Gaussian noise and a constant bias and saturates at the
+rated range.  The default range is that of an ATI Mini58 in its SI-700-30
+calibration (+-700 N, +-30 N m; from the datasheet as remembered, unchecked).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+GRAVITY = 9.81  # m/s^2
+
+#: Gravity in the paper's ground frame (Y_G is up).
+GRAVITY_GCS: FloatArray = np.array([0.0, -GRAVITY, 0.0])
+
+
+def contact_wrench(
+    raw_force: FloatArray,
+    raw_torque: FloatArray,
+    rot_gcs_rcs: FloatArray,
+    tool_mass: float,
+    tool_com_rcs: FloatArray,
+) -> FloatArray:
+    """Gravity-compensated wrench of the environment on the tool (RCS, 6-vector).
+
+    Args:
+        raw_force: MuJoCo ``force`` sensor at the RCS-aligned site (N).
+        raw_torque: MuJoCo ``torque`` sensor at the same site (N m).
+        rot_gcs_rcs: the body orientation ``^G_R R`` the robot believes (from its
+            own kinematics), used to know where gravity points.
+        tool_mass: mass of everything behind the sensor (kg).
+        tool_com_rcs: its centre of mass relative to the sensor origin, RCS axes (m).
+    """
+    weight = tool_mass * (np.asarray(rot_gcs_rcs).T @ GRAVITY_GCS)
+    force = -np.asarray(raw_force) - weight
+    torque = -np.asarray(raw_torque) - np.cross(tool_com_rcs, weight)
+    return np.concatenate([force, torque])
+
+
+@dataclass(frozen=True)
+class FTSensorModel:
+    """Noise, bias and saturation of the F/T reading (all in RCS axes)."""
+
+    force_noise_std: float = 0.3  # N, per axis
+    torque_noise_std: float = 0.01  # N m, per axis
+    bias: tuple[float, float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # N, N m
+    force_range: float = 700.0  # N, saturation of each force axis
+    torque_range: float = 30.0  # N m, saturation of each torque axis
+
+    def __post_init__(self) -> None:
+        for name in ("force_noise_std", "torque_noise_std"):
+            value = getattr(self, name)
+            if not np.isfinite(value) or not 0.0 <= value <= 50.0:
+                raise ValueError(f"{name}={value!r} outside the allowed range [0, 50]")
+        for name in ("force_range", "torque_range"):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value <= 0.0:
+                raise ValueError(f"{name}={value!r} must be > 0")
+        if len(self.bias) != 6 or not np.all(np.isfinite(self.bias)):
+            raise ValueError(f"bias={self.bias!r} must be 6 finite numbers (N, N m)")
+
+    @property
+    def limits(self) -> FloatArray:
+        """Saturation limit of each of the 6 axes."""
+        return np.array([self.force_range] * 3 + [self.torque_range] * 3)
+
+    def measure(self, wrench: FloatArray, rng: np.random.Generator) -> tuple[FloatArray, bool]:
+        """The sensor's reading of ``wrench`` and whether any axis saturated."""
+        std = np.array([self.force_noise_std] * 3 + [self.torque_noise_std] * 3)
+        noisy = np.asarray(wrench) + np.asarray(self.bias) + std * rng.standard_normal(6)
+        limits = self.limits
+        saturated = bool(np.any(np.abs(noisy) >= limits))
+        return np.clip(noisy, -limits, limits), saturated

@@ -1,0 +1,151 @@
+"""Named read-outs of the simulated robot and door (dm_control-style accessors).
+
+Ids are looked up once by name (see :mod:`hexdoor_env.constants`).  Positions and
+poses are returned in the paper's frames (GCS/RCS) unless the name says
+``world``; the conversion goes through :mod:`hexdoor_env.frames` only.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from hexdoor_env import constants as C
+from hexdoor_env import frames
+
+FloatArray = NDArray[np.float64]
+
+
+class HexdoorPhysics:
+    """Accessors on a compiled hexdoor model and its data."""
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData | None = None) -> None:
+        self.model = model
+        self.data = data if data is not None else mujoco.MjData(model)
+        m = model
+        self.torso_id = m.body(C.TORSO).id
+        self.tool_id = m.body(C.TOOL_BODY).id
+        self.door_id = m.body(C.DOOR_BODY).id
+        root = m.joint(C.ROOT_JOINT)
+        self.root_qpos = int(root.qposadr[0])
+        self.root_dof = int(root.dofadr[0])
+        self.slide_qpos = np.array([m.joint(n).qposadr[0] for n in C.SLIDE_JOINTS])
+        self.slide_dof = np.array([m.joint(n).dofadr[0] for n in C.SLIDE_JOINTS])
+        self.actuator_ids = np.array([m.actuator(n).id for n in C.ACTUATORS])
+        self.foot_site_ids = np.array([m.site(n).id for n in C.FOOT_SITES])
+        self.foot_geom_ids = np.array([m.geom(n).id for n in C.FOOT_GEOMS])
+        self.tip_site_ids = np.array([m.site(n).id for n in C.STRUT_TIP_SITES])
+        self.anchor_site_ids = np.array([m.site(n).id for n in C.ANCHOR_SITES])
+        self.ft_site_id = m.site(C.FT_SITE).id
+        self.tool_tip_site_id = m.site(C.TOOL_TIP_SITE).id
+        self.handle_axis_site_id = m.site(C.HANDLE_AXIS_SITE).id
+        force = m.sensor(C.FT_FORCE_SENSOR)
+        torque = m.sensor(C.FT_TORQUE_SENSOR)
+        self.ft_force_adr = int(force.adr[0])
+        self.ft_torque_adr = int(torque.adr[0])
+        self.length_sensor_adr = np.array([m.sensor(n).adr[0] for n in C.LENGTH_SENSORS])
+        self.door_qpos = int(m.joint(C.DOOR_HINGE).qposadr[0])
+        self.handle_qpos = int(m.joint(C.HANDLE_HINGE).qposadr[0])
+        self.bolt_qpos = int(m.joint(C.BOLT_SLIDE).qposadr[0]) if _has_joint(m, C.BOLT_SLIDE) else -1
+        self.tool_geom_ids = np.array([m.geom(n).id for n in C.TOOL_GEOMS])
+        # Mass and centre of mass of everything behind the sensor, in the sensor (RCS) frame,
+        # as a calibration of the real tool would give them.
+        self.tool_mass = float(m.body_subtreemass[self.tool_id])
+        d0 = mujoco.MjData(m)
+        mujoco.mj_kinematics(m, d0)
+        mujoco.mj_comPos(m, d0)
+        com_world = d0.subtree_com[self.tool_id]
+        site_rot = d0.site_xmat[self.ft_site_id].reshape(3, 3)
+        self.tool_com_rcs = site_rot.T @ (com_world - d0.site_xpos[self.ft_site_id])
+
+    # -- robot -----------------------------------------------------------
+    def chain_lengths(self) -> FloatArray:
+        """Measured chain lengths l_ij (m), shape (6, 3): the resolvers."""
+        return self.data.sensordata[self.length_sensor_adr].reshape(6, 3).copy()
+
+    def set_chain_length_targets(self, lengths: FloatArray) -> None:
+        """Set the 18 servo set-points (m), shape (6, 3)."""
+        self.data.ctrl[self.actuator_ids] = np.asarray(lengths).ravel()
+
+    def body_pose(self) -> FloatArray:
+        """True body pose ``^G_R T`` (4x4, GCS) from the free joint."""
+        q = self.data.qpos[self.root_qpos : self.root_qpos + 7]
+        rot = np.zeros(9)
+        mujoco.mju_quat2Mat(rot, q[3:7])
+        return frames.body_pose_to_paper(q[:3], rot.reshape(3, 3))
+
+    def body_height(self) -> float:
+        """Body-centre height above the floor (m)."""
+        return float(self.data.qpos[self.root_qpos + 2])
+
+    def body_tilt(self) -> float:
+        """Angle between the body's up axis and the world's (rad)."""
+        q = self.data.qpos[self.root_qpos + 3 : self.root_qpos + 7]
+        # z-component of the body z axis: 1 - 2(x^2 + y^2) for a unit quaternion (w, x, y, z).
+        up_z = 1.0 - 2.0 * (q[1] ** 2 + q[2] ** 2)
+        return float(np.arccos(np.clip(up_z, -1.0, 1.0)))
+
+    def feet(self) -> FloatArray:
+        """True foot centres S_i1 in the GCS, shape (6, 3)."""
+        return frames.point_world_to_gcs(self.data.site_xpos[self.foot_site_ids])
+
+    def feet_world(self) -> FloatArray:
+        """True foot centres in the MuJoCo world, shape (6, 3)."""
+        return self.data.site_xpos[self.foot_site_ids].copy()
+
+    def loop_gap(self) -> float:
+        """Largest distance between the two halves of any S joint (m)."""
+        d = self.data
+        gaps = d.site_xpos[self.tip_site_ids] - d.site_xpos[self.anchor_site_ids]
+        return float(np.max(np.linalg.norm(gaps, axis=1)))
+
+    def tool_tip(self) -> FloatArray:
+        """Tool end point Q in the GCS."""
+        return frames.point_world_to_gcs(self.data.site_xpos[self.tool_tip_site_id])
+
+    def ft_raw(self) -> tuple[FloatArray, FloatArray]:
+        """MuJoCo's raw force and torque at the RCS-aligned sensor site."""
+        s = self.data.sensordata
+        return (
+            s[self.ft_force_adr : self.ft_force_adr + 3].copy(),
+            s[self.ft_torque_adr : self.ft_torque_adr + 3].copy(),
+        )
+
+    def tool_contact_force_world(self) -> FloatArray:
+        """Sum of contact forces on the tool geoms, world frame (ground truth)."""
+        m, d = self.model, self.data
+        total = np.zeros(3)
+        buf = np.zeros(6)
+        tool = set(self.tool_geom_ids.tolist())
+        for i in range(d.ncon):
+            con = d.contact[i]
+            g1, g2 = int(con.geom1), int(con.geom2)
+            if g1 not in tool and g2 not in tool:
+                continue
+            mujoco.mj_contactForce(m, d, i, buf)
+            frame = con.frame.reshape(3, 3)
+            f_world = frame.T @ buf[:3]  # force on geom2 from geom1 ... sign fixed below
+            total += f_world if g2 in tool else -f_world
+        return total
+
+    # -- door --------------------------------------------------------------
+    def door_angle(self) -> float:
+        """Door opening angle (rad), 0 closed, positive open (away from the robot)."""
+        return float(self.data.qpos[self.door_qpos])
+
+    def handle_angle(self) -> float:
+        """Handle turn (rad), 0 at rest, positive turned down."""
+        return float(self.data.qpos[self.handle_qpos])
+
+    def bolt_retraction(self) -> float:
+        """Latch bolt retraction (m), 0 fully out; 0 if the door has no latch."""
+        return float(self.data.qpos[self.bolt_qpos]) if self.bolt_qpos >= 0 else 0.0
+
+    def handle_axis(self) -> FloatArray:
+        """Point on the handle axis at the lever's mid-plane, GCS (ground truth)."""
+        return frames.point_world_to_gcs(self.data.site_xpos[self.handle_axis_site_id])
+
+
+def _has_joint(model: mujoco.MjModel, name: str) -> bool:
+    return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name) >= 0
