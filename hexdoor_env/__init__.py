@@ -1,7 +1,26 @@
-"""hexdoor: a six-parallel-legged robot opens a door by force sensing alone."""
+"""hexdoor: a six-parallel-legged robot opens a door by force sensing alone.
+
+Importing the package registers ``HexDoor-v0`` with Gymnasium and, if
+``MUJOCO_GL`` is unset, selects headless EGL rendering (set ``MUJOCO_GL=osmesa``
+for a pure-software fallback) before MuJoCo is imported.
+"""
 
 from __future__ import annotations
 
-from hexdoor_env.geometry import DEFAULT_GEOMETRY, RobotGeometry
+import os
 
-__all__ = ["DEFAULT_GEOMETRY", "RobotGeometry"]
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import gymnasium
+
+from hexdoor_env.geometry import DEFAULT_GEOMETRY, RobotGeometry
+from hexdoor_env.scene import DoorParameters, build_scene
+
+__all__ = ["DEFAULT_GEOMETRY", "DoorParameters", "RobotGeometry", "build_scene"]
+
+if "HexDoor-v0" not in gymnasium.registry:
+    gymnasium.register(
+        id="HexDoor-v0",
+        entry_point="hexdoor_env.door_env:HexDoorEnv",
+        max_episode_steps=7500,
+    )

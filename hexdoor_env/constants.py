@@ -98,6 +98,16 @@ def anchor_site(leg: int, chain: int) -> str:
     return f"{chain_prefix(leg, chain)}_anchor"
 
 
+def foot_body(leg: int) -> str:
+    """Foot body, hung from the UP rod by the spherical ankle joint S_i1."""
+    return f"{leg_prefix(leg)}_foot"
+
+
+def ankle_joint(leg: int) -> str:
+    """The spherical joint S_i1 between the UP rod and the foot."""
+    return f"{leg_prefix(leg)}_ankle"
+
+
 def foot_geom(leg: int) -> str:
     """Spherical foot geom of a leg."""
     return f"{leg_prefix(leg)}_foot"

@@ -15,8 +15,9 @@ spherical joint S is a ``connect`` equality between the strut tip and the
 anchor site on the UP rod.  Loop-closure stiffness follows the measured
 settings in ``shared/notes/mujoco-modeling.md``.
 
-Collision groups (contype / conaffinity bits): floor 1, feet 2, door and wall 4,
-robot deck and tool 8, latch bolts and strikes 16.  Leg struts are visual only.
+Collision groups (contype / conaffinity bits): floor 1, feet 2, door and wall 4
+(they touch the feet, the deck and the tool, not each other), robot deck and
+tool 8, latch bolts and strikes 16.  Leg struts are visual only.
 """
 
 from __future__ import annotations
@@ -173,7 +174,7 @@ def _rot_x_to(direction: FloatArray) -> FloatArray:
     return np.stack([x, y, z], axis=1)
 
 
-def _xyaxes(pos: FloatArray, target: FloatArray) -> str:
+def _xyaxes(pos: FloatArray | list[float], target: FloatArray | list[float]) -> str:
     forward = np.asarray(target, dtype=np.float64) - np.asarray(pos, dtype=np.float64)
     forward /= np.linalg.norm(forward)
     right = np.cross(forward, [0.0, 0.0, 1.0])
@@ -236,15 +237,22 @@ class _SceneWriter:
       <default class="strut_rod"><geom type="capsule" rgba="0.8 0.8 0.82 1"/></default>
       <default class="slide"><joint type="slide" axis="1 0 0" damping="20" armature="0.5"/></default>
       <default class="foot">
-        <geom type="sphere" contype="2" conaffinity="1" condim="3" group="2"
-              friction="{self.d.floor_friction} 0.01 0.001" solref="0.004 1" solimp="0.95 0.99 0.001"
+        <!-- condim 6: the foot hangs on a ball joint, so without rolling friction it would roll
+             away freely; 0.03 m of rolling friction (the sphere radius) makes it sit like a pad. -->
+        <geom type="sphere" contype="2" conaffinity="1" condim="6" group="2"
+              friction="{self.d.floor_friction} 0.02 0.03" solref="0.004 1" solimp="0.95 0.99 0.001"
               rgba="0.1 0.1 0.1 1"/>
       </default>
       <default class="bumper"><geom contype="8" conaffinity="4" condim="3" friction="0.3 0.01 0.001"
-              solref="0.004 1" rgba="0.85 0.45 0.1 1"/></default>
+              solref="0.004 1" rgba="0.85 0.45 0.1 1"/>
+        <!-- The tool's rods carry a thin compliant sleeve (about 1e5 N/m): a bare steel rod on a
+             100 kg position-controlled body would hit the door with kN impulses at 3 cm/s. -->
+        <default class="tool"><geom type="capsule" priority="1" solref="0.02 1" solimp="0.5 0.95 0.005"
+              rgba="0.8 0.8 0.85 1"/></default>
+      </default>
     </default>
     <default class="env">
-      <geom contype="4" conaffinity="8" condim="3" friction="0.3 0.01 0.001" solref="0.004 1"
+      <geom contype="4" conaffinity="10" condim="3" friction="0.3 0.01 0.001" solref="0.004 1"
             material="wall"/>
       <default class="latch"><geom contype="16" conaffinity="16" condim="3" friction="0.1 0.01 0.001"
               solref="0.004 1" rgba="0.75 0.7 0.3 1"/></default>
@@ -253,6 +261,8 @@ class _SceneWriter:
 
     def assets(self) -> str:
         return """  <asset>
+    <texture name="sky" type="skybox" builtin="gradient" rgb1="0.55 0.65 0.75" rgb2="0.15 0.18 0.22"
+             width="256" height="256"/>
     <texture name="grid" type="2d" builtin="checker" rgb1="0.32 0.34 0.36" rgb2="0.26 0.28 0.3"
              width="512" height="512"/>
     <material name="floor" texture="grid" texrepeat="8 8" reflectance="0.05"/>
@@ -270,7 +280,7 @@ class _SceneWriter:
         side_len = wall_half_len - half_open
         wx = WALL_THICKNESS / 2
         wall_h = open_h + 0.6
-        cam_front = np.array([-2.9, -1.2, 1.5])
+        cam_front = np.array([-3.3, -1.9, 1.7])
         cam_over = np.array([-1.8, -3.2, 3.2])
         cam_side = np.array([-0.9, -3.0, 1.0])
         lines = [
@@ -279,7 +289,7 @@ class _SceneWriter:
             f' conaffinity="2" friction="{d.floor_friction} 0.01 0.001" solref="0.004 1"'
             ' solimp="0.95 0.99 0.001"/>',
             f'    <camera name="{C.FRONT_CAMERA}" pos="{_f(cam_front)}"'
-            f' xyaxes="{_xyaxes(cam_front, [0.0, 0.0, 0.9])}"/>',
+            f' xyaxes="{_xyaxes(cam_front, [-0.55, 0.0, 0.75])}"/>',
             f'    <camera name="{C.OVERVIEW_CAMERA}" pos="{_f(cam_over)}"'
             f' xyaxes="{_xyaxes(cam_over, [-0.3, 0.0, 0.6])}"/>',
             f'    <camera name="{C.SIDE_CAMERA}" pos="{_f(cam_side)}"'
@@ -304,7 +314,7 @@ class _SceneWriter:
         lines += self.strikes()
         return "\n".join(lines)
 
-    def _door_local_to_world(self, p_local: FloatArray) -> FloatArray:
+    def _door_local_to_world(self, p_local: FloatArray | list[float]) -> FloatArray:
         return self.hinge_pos + self.door_rot @ np.asarray(p_local, dtype=np.float64)
 
     def strikes(self) -> list[str]:
@@ -383,8 +393,13 @@ class _SceneWriter:
             f' range="{_f(g.stroke_up)}"/>',
             f'              <geom name="{c1}_piston" class="strut_rod" fromto="{-g.s - 0.12:.6g} 0 0 -0.02 0 0"'
             f' size="0.018" mass="{g.up_rod_mass}"/>',
-            f'              <geom name="{C.foot_geom(leg)}" class="foot" size="{g.foot_radius}" mass="0.05"/>',
-            f'              <site name="{C.foot_site(leg)}" pos="0 0 0"/>',
+            # The paper's S_i1 is a spherical joint: the foot pivots about the sphere centre, so the
+            # leg can tilt without rolling (and so sliding) the foot on the floor.
+            f'              <body name="{C.foot_body(leg)}">',
+            f'                <joint name="{C.ankle_joint(leg)}" type="ball" damping="0.02" armature="0.0005"/>',
+            f'                <geom name="{C.foot_geom(leg)}" class="foot" size="{g.foot_radius}" mass="0.1"/>',
+            f'                <site name="{C.foot_site(leg)}" pos="0 0 0"/>',
+            "              </body>",
         ]
         for j, sign in ((2, 1.0), (3, -1.0)):
             anchor = [-g.s, g.h_s, sign * g.d_s]
@@ -435,12 +450,12 @@ class _SceneWriter:
             f'        <site name="{C.FT_SITE}" pos="0 0 0" quat="{_quat(sensor_rot)}" size="0.02" group="3"/>',
             f'        <geom name="ft_sensor_housing" type="cylinder" pos="0 0 0.015" size="0.029 0.015"'
             f' mass="{g.sensor_mass}" rgba="0.7 0.7 0.72 1"/>',
-            f'        <geom name="{C.TOOL_GEOMS[0]}" class="bumper" type="capsule" fromto="0 0 0.03 0 0 {top:.6g}"'
+            f'        <geom name="{C.TOOL_GEOMS[0]}" class="tool" fromto="0 0 0.03 0 0 {top:.6g}"'
             f' size="{r * 1.5:.6g}" mass="{rod_mass * top:.6g}" rgba="0.8 0.8 0.85 1"/>',
-            f'        <geom name="{C.TOOL_GEOMS[1]}" class="bumper" type="capsule"'
+            f'        <geom name="{C.TOOL_GEOMS[1]}" class="tool"'
             f' fromto="0 0 {top:.6g} {reach:.6g} 0 {top:.6g}" size="{r}" mass="{rod_mass * reach:.6g}"'
             ' rgba="0.8 0.8 0.85 1"/>',
-            f'        <geom name="{C.TOOL_GEOMS[2]}" class="bumper" type="capsule"'
+            f'        <geom name="{C.TOOL_GEOMS[2]}" class="tool"'
             f' fromto="{reach:.6g} 0 {top:.6g} {_f(tip)}" size="{r}" mass="{rod_mass * g.tool_drop:.6g}"'
             ' rgba="0.9 0.3 0.2 1"/>',
             f'        <site name="{C.TOOL_TIP_SITE}" pos="{_f(tip)}" size="0.012" group="3"/>',
@@ -564,7 +579,9 @@ class _SceneWriter:
         ]
         for leg in C.LEGS:
             for j in C.CHAINS:
-                lines.append(f'    <jointpos name="{C.length_sensor(leg, j)}" joint="{C.slide_joint(leg, j)}"/>')
+                lines.append(
+                    f'    <jointpos name="{C.length_sensor(leg, j)}" joint="{C.slide_joint(leg, j)}"/>'
+                )
         lines.append("  </sensor>")
         return "\n".join(lines)
 
@@ -575,18 +592,21 @@ class _SceneWriter:
         return f'  <keyframe>\n    <key name="{C.HOME_KEY}" qpos="{_f(model)}" ctrl="{_f(ctrl)}"/>\n  </keyframe>'
 
     def _tree_only_qpos(self) -> FloatArray:
-        # Joint order in the tree: root (7), then per leg: UP u1 u2 slide, c2 u1 u2 slide,
-        # c3 u1 u2 slide; then door hinge, handle hinge, bolt slide.
+        # Joint order in the tree: root (7), then per leg: UP u1 u2 slide, ankle ball (4),
+        # c2 u1 u2 slide, c3 u1 u2 slide; then door hinge, handle hinge, bolt slide.
         qpos = [*self.home_torso_pos(), 1.0, 0.0, 0.0, 0.0]
         for i in range(NUM_LEGS):
             for j in range(3):
                 qpos += [0.0, 0.0, float(self.g.home_lengths[i, j])]
+                if j == 0:
+                    qpos += [1.0, 0.0, 0.0, 0.0]
         qpos += [0.0, 0.0]
         if self.d.latch:
             qpos.append(0.0)
         return np.asarray(qpos)
 
 
-SERVO_KP = 2.0e5  # N/m, position gain of each prismatic servo
-SERVO_KV = 1.5e3  # N s/m, about 0.3 x critical for the ~5 kg an actuator carries... and the reflected inertia
+SERVO_KP = 1.0e6  # N/m, position gain of each prismatic servo (ball-screw drives are stiff; at 2e5 the
+# splayed stance let the feet creep 5.5 mm in 5 s, at 1e6 0.55 mm)
+SERVO_KV = 3.0e3  # N s/m, about 0.7 x critical for the ~5 kg (rod + reflected inertia) a servo moves
 SERVO_FORCE = 5000.0  # N, actuator force limit

@@ -21,9 +21,7 @@ def standing_physics(**door: object) -> HexdoorPhysics:
 
 def warnings_raised(data: mujoco.MjData) -> dict[str, int]:
     """MuJoCo warnings with a non-zero count, by name."""
-    return {
-        mujoco.mjtWarning(i).name: int(w.number) for i, w in enumerate(data.warning) if w.number > 0
-    }
+    return {mujoco.mjtWarning(i).name: int(w.number) for i, w in enumerate(data.warning) if w.number > 0}
 
 
 def settle(physics: HexdoorPhysics, seconds: float) -> None:

@@ -70,10 +70,20 @@ def test_every_element_is_named() -> None:
                 unnamed.append(f"{kind} {i}")
     assert unnamed == []
     for name in (*C.ACTUATORS, *C.SLIDE_JOINTS, *C.LENGTH_SENSORS, *C.FOOT_SITES):
-        assert mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR if name.endswith("_act") else
-                                 mujoco.mjtObj.mjOBJ_JOINT if name.endswith("_slide") else
-                                 mujoco.mjtObj.mjOBJ_SENSOR if name.endswith("_length") else
-                                 mujoco.mjtObj.mjOBJ_SITE, name) >= 0, name
+        assert (
+            mujoco.mj_name2id(
+                model,
+                mujoco.mjtObj.mjOBJ_ACTUATOR
+                if name.endswith("_act")
+                else mujoco.mjtObj.mjOBJ_JOINT
+                if name.endswith("_slide")
+                else mujoco.mjtObj.mjOBJ_SENSOR
+                if name.endswith("_length")
+                else mujoco.mjtObj.mjOBJ_SITE,
+                name,
+            )
+            >= 0
+        ), name
 
 
 def test_model_has_18_length_actuators_and_12_loop_closures() -> None:
@@ -174,7 +184,9 @@ def test_ft_sensor_reads_zero_contact_when_standing_free() -> None:
     physics = standing_physics()
     settle(physics, 0.5)
     raw_f, raw_t = physics.ft_raw()
-    wrench = contact_wrench(raw_f, raw_t, physics.body_pose()[:3, :3], physics.tool_mass, physics.tool_com_rcs)
+    wrench = contact_wrench(
+        raw_f, raw_t, physics.body_pose()[:3, :3], physics.tool_mass, physics.tool_com_rcs
+    )
     assert np.linalg.norm(wrench[:3]) < 0.05
     assert np.linalg.norm(raw_f) == pytest.approx(physics.tool_mass * 9.81, rel=1e-3)
 

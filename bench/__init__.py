@@ -1,0 +1,1 @@
+"""Throughput benchmarks of the hexdoor simulation (run them as ``python -m bench.<name>``)."""

@@ -1,0 +1,555 @@
+"""``HexDoor-v0``: a six-parallel-legged robot finds and opens a door by force sensing alone."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import EzPickle
+from numpy.typing import NDArray
+
+from hexdoor_env import constants as C
+from hexdoor_env import frames, kinematics
+from hexdoor_env.body_control import MassDamperParams
+from hexdoor_env.controller import BodyController
+from hexdoor_env.ft_sensor import FTSensorModel, contact_wrench
+from hexdoor_env.gait import GaitParams
+from hexdoor_env.geometry import DEFAULT_GEOMETRY, RobotGeometry
+from hexdoor_env.physics import HexdoorPhysics
+from hexdoor_env.scenario import Scenario, ScenarioDistribution, paper_distribution
+from hexdoor_env.scene import WALL_THICKNESS, build_scene
+
+FloatArray = NDArray[np.float64]
+
+#: Layout of the flat observation: name -> (start, stop).  See the class docstring.
+OBSERVATION_STRUCTURE: dict[str, int] = {
+    "ft_wrench": 6,
+    "body_position": 3,
+    "body_orientation": 6,
+    "body_velocity": 6,
+    "chain_lengths": 18,
+    "foot_offsets": 6,
+    "gait_phase": 4,
+}
+OBSERVATION_SIZE = sum(OBSERVATION_STRUCTURE.values())
+
+_GRAVITY_WORLD = np.array([0.0, 0.0, -9.81])
+_SETTLE_TICKS = 300  # 0.3 s of standing before the episode starts
+# The legs do not lift for this many steps after a touch reflex: a tool that just tapped a
+# surface is likely to tap again, and unloading a tripod shifts the body by a millimetre.
+_GAIT_TOUCH_COOLDOWN_STEPS = 15
+
+TERMINATIONS = ("success", "force_limit", "fall", "sim_unstable", "blocked")
+
+
+class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
+    r"""A six-parallel-legged robot finds a door, opens it and walks through, sensing only force.
+
+    ## Description
+    The robot of Chen, Gao & Pan (2017) stands in front of a wall with a hinged push
+    door (closer, spring-return lever handle, spring-bolt latch).  Its only
+    exteroceptive sensor is a 6-axis force/torque sensor behind a rigid inverted-L
+    tool.  Each leg is a closed-chain 3-DOF parallel mechanism (one UP and two UPS
+    chains) simulated as such in MuJoCo; the 18 prismatic servos follow chain
+    lengths computed by the paper's inverse kinematics (Eqs 2-3) from a body
+    trajectory produced by the paper's mass-damper model (Eq. 7).  The legs
+    follow the body in the 3-3 gait automatically (``hexdoor_env/gait.py``).
+
+    ## Action Space
+    ``Box(-1, 1, (6,), float32)``: the virtual driving wrench ``F_k`` of Eq. (7) in the
+    robot's RCS axes (X right, Y up, Z back; forward is ``-Z``), scaled by
+    ``mass_damper.force_scale`` (100 N) and ``moment_scale`` (20 N m).
+
+    | index | name | unit at 1.0 | steady speed at 1.0 |
+    |---|---|---|---|
+    | 0 | Fx (right) | 100 N | 0.10 m/s |
+    | 1 | Fy (up) | 100 N | 0.10 m/s |
+    | 2 | Fz (back) | 100 N | 0.10 m/s |
+    | 3 | Mx (pitch) | 20 N m | 15 deg/s |
+    | 4 | My (yaw, + turns left) | 20 N m | 15 deg/s |
+    | 5 | Mz (roll) | 20 N m | 15 deg/s |
+
+    A finite action outside [-1, 1] is clipped; a NaN, infinite or wrongly shaped
+    action raises ``ValueError``.  One step spans ``frame_skip`` control periods of
+    1 ms (default 20 ms); the action is held over them.  If the commanded body
+    would take a standing leg out of its workspace, the body stops at the edge
+    (``info["workspace_limited"]``) while the legs step.
+
+    ## Observation Space
+    Flat ``float64`` vector of what the real robot has (no door, handle or contact
+    state); layout in ``observation_structure``:
+
+    | slice | name | unit | meaning |
+    |---|---|---|---|
+    | 0:6 | ft_wrench | N, N m | environment's wrench on the tool (RCS, about the sensor), see below |
+    | 6:9 | body_position | m | body origin in the odometry frame (GCS = RCS at the start), Eq. (5) |
+    | 9:15 | body_orientation | - | first two columns of the estimated ``^G_R R`` |
+    | 15:21 | body_velocity | m/s, rad/s | commanded body velocity of Eq. (7), GCS |
+    | 21:39 | chain_lengths | m | measured l_ij, leg-major (L1 c1, L1 c2, L1 c3, L2 c1, ...) |
+    | 39:45 | foot_offsets | m | horizontal offset of each planted foot from its nominal spot |
+    | 45:49 | gait_phase | - | one-hot [all standing, 1-3-5 up, 2-4-6 up], swing progress 0..1 |
+
+    ``ft_wrench`` is gravity-compensated with the robot's own pose estimate and
+    passes through the sensor model (noise, bias, saturation at the Mini58's range).
+    ``body_position`` and ``body_orientation`` come from Eq. (5) applied to the
+    measured chain lengths and the footholds the gait commanded.
+
+    ## Rewards
+    The reward is the sum of the ``info["reward_*"]`` terms (costs negative):
+    - ``reward_door``: ``w_door`` x increase of the door angle (rad) this step;
+    - ``reward_progress``: ``w_progress`` x advance of the body centre towards a point
+      1 m past the door, m, this step;
+    - ``reward_force``: ``-w_force`` x (peak tool force this step above ``force_soft``) / ``force_limit``;
+    - ``reward_success``: ``success_bonus`` on success, and the same for a declared
+      safe stop on a locked door (the correct outcome there).
+
+    ## Starting State
+    ``reset(seed=s)`` samples a :class:`~hexdoor_env.scenario.Scenario` from the
+    env's distribution (default: the paper's 2025 x 1130 mm door with closer and
+    latch, yaw -45..45 deg, handle height 0.99-1.03 m, handle on either side);
+    ``reset(options={"scenario": {...}})`` pins any subset of its fields.  The
+    robot stands in the ``home`` stance at the scenario's distance, offset and yaw
+    from the door; the door is shut and latched.  ``info["scenario"]`` holds the
+    scenario as a plain dict.
+
+    ## Episode End
+    Success: the body centre and all six feet are past the far face of the wall
+    (x > 0.16 m in the world) with no safety stop; ``info["is_success"]``.
+    Terminations, with ``info["termination"]``:
+    ``success``; ``force_limit`` (tool force above ``force_limit`` = 250 N at any
+    control tick: the paper's "task stops"); ``fall`` (body below 0.30 m or tilted
+    over 30 deg); ``sim_unstable`` (a MuJoCo warning, a non-finite state or a loop
+    gap over 5 mm); ``blocked`` (the policy declared the door blocked with
+    :meth:`declare_blocked`).  ``info["correct_outcome"]`` is true for success on an
+    openable door and for ``blocked`` on a locked one.  Truncation comes from
+    ``max_episode_steps`` in ``register()`` (7500 steps = 150 s).
+
+    ## Arguments
+    | argument | default | meaning |
+    |---|---|---|
+    | scenario_distribution | paper setting | where ``reset`` draws scenarios from |
+    | frame_skip | 20 | control periods (1 ms) per step |
+    | mass_damper | MassDamperParams() | M, C and the action scales of Eq. (7) |
+    | gait | GaitParams() | thresholds and timing of the 3-3 gait |
+    | force_limit | 250.0 | N, tool force that stops the task |
+    | force_soft | 100.0 | N, tool force above which the force cost starts |
+    | w_door, w_progress, w_force, success_bonus | 10, 10, 1, 100 | reward weights |
+    | render_mode | None | "rgb_array" or "human" |
+    | width, height, camera | 640, 480, "front" | rendering |
+    | geometry | DEFAULT_GEOMETRY | robot dimensions |
+
+    ## Version History
+    - v0: first release.
+    """
+
+    metadata: dict[str, Any] = {"render_modes": ["human", "rgb_array"], "render_fps": 50}  # noqa: RUF012
+
+    def __init__(
+        self,
+        *,
+        scenario_distribution: ScenarioDistribution | None = None,
+        frame_skip: int = 20,
+        mass_damper: MassDamperParams | None = None,
+        gait: GaitParams | None = None,
+        force_limit: float = 250.0,
+        force_soft: float = 100.0,
+        touch_force_rise: float | None = 15.0,
+        gait_contact_force: float = 40.0,
+        w_door: float = 10.0,
+        w_progress: float = 10.0,
+        w_force: float = 1.0,
+        success_bonus: float = 100.0,
+        render_mode: str | None = None,
+        width: int = 640,
+        height: int = 480,
+        camera: str = C.FRONT_CAMERA,
+        geometry: RobotGeometry = DEFAULT_GEOMETRY,
+    ) -> None:
+        EzPickle.__init__(
+            self,
+            scenario_distribution=scenario_distribution,
+            frame_skip=frame_skip,
+            mass_damper=mass_damper,
+            gait=gait,
+            force_limit=force_limit,
+            force_soft=force_soft,
+            touch_force_rise=touch_force_rise,
+            gait_contact_force=gait_contact_force,
+            w_door=w_door,
+            w_progress=w_progress,
+            w_force=w_force,
+            success_bonus=success_bonus,
+            render_mode=render_mode,
+            width=width,
+            height=height,
+            camera=camera,
+            geometry=geometry,
+        )
+        if not isinstance(frame_skip, int) or not 1 <= frame_skip <= 1000:
+            raise ValueError(f"frame_skip={frame_skip!r} must be an integer in [1, 1000]")
+        if not 0.0 < force_soft < force_limit:
+            raise ValueError(f"need 0 < force_soft ({force_soft!r}) < force_limit ({force_limit!r})")
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ValueError(
+                f"render_mode={render_mode!r} must be None or one of {self.metadata['render_modes']}"
+            )
+        self.distribution = scenario_distribution or paper_distribution()
+        self.frame_skip = frame_skip
+        self.force_limit = float(force_limit)
+        self.force_soft = float(force_soft)
+        if touch_force_rise is not None and not 0.0 < touch_force_rise < force_limit:
+            raise ValueError(f"touch_force_rise={touch_force_rise!r} must be None or in (0, force_limit)")
+        self.touch_force_rise = touch_force_rise
+        if not 0.0 < gait_contact_force:
+            raise ValueError(f"gait_contact_force={gait_contact_force!r} must be > 0 (N)")
+        self.gait_contact_force = float(gait_contact_force)
+        self.weights = {"door": w_door, "progress": w_progress, "force": w_force, "success": success_bonus}
+        self.render_mode = render_mode
+        self.width, self.height, self.camera = width, height, camera
+        self.geometry = geometry
+        self.controller = BodyController(geometry=geometry, mass_damper=mass_damper, gait=gait)
+        self.metadata = {**self.metadata, "render_fps": round(1.0 / (frame_skip * self.controller.dt))}
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(OBSERVATION_SIZE,), dtype=np.float64)
+        self.observation_structure = dict(OBSERVATION_STRUCTURE)
+        self._models: dict[tuple[tuple[str, object], ...], mujoco.MjModel] = {}
+        self._renderer: mujoco.Renderer | None = None
+        self._renderer_model: mujoco.MjModel | None = None
+        self._viewer: Any = None
+        self.physics: HexdoorPhysics | None = None
+        self.scenario = Scenario()
+        self._sensor_model = FTSensorModel()
+        self._sensor_rng = np.random.default_rng(0)
+        self._last_wrench = np.zeros(6)
+        self._saturated = False
+
+    # ------------------------------------------------------------------
+    # Gymnasium API
+    # ------------------------------------------------------------------
+    def reset(
+        self, *, seed: int | None = None, options: Mapping[str, Any] | None = None
+    ) -> tuple[FloatArray, dict[str, Any]]:
+        """Start an episode in a sampled (or pinned) scenario; see the class docstring."""
+        super().reset(seed=seed)
+        options = dict(options or {})
+        unknown = set(options) - {"scenario"}
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; allowed: ['scenario']")
+        pinned = options.get("scenario") or {}
+        self.scenario = self.distribution.sample(self.np_random, pinned)
+        self._sensor_model = self.scenario.sensor_model()
+        self._sensor_rng = np.random.default_rng(self.np_random.integers(2**63))
+        self._load_scene(self.scenario)
+        self.controller.reset()
+        self._declared_blocked = False
+        self._steps = 0
+        self._last_touch_step = -(10**9)
+        self._peak_force = 0.0
+        self._terminated_reason: str | None = None
+        physics = self._physics()
+        self._prev_door_angle = physics.door_angle()
+        self._prev_goal_distance = self._goal_distance()
+        self._stance_legs: tuple[int, ...] = (1, 2, 3, 4, 5, 6)
+        self._warnings_at_start = self._warning_count()
+        obs = self._get_obs(step_peak_force=0.0)
+        info = self._get_info(reward_terms=dict.fromkeys(self._reward_names(), 0.0), limited=False)
+        if self.render_mode == "human":
+            self.render()
+        return obs, info
+
+    def step(self, action: NDArray[Any]) -> tuple[FloatArray, float, bool, bool, dict[str, Any]]:
+        """Advance ``frame_skip`` control periods under the virtual wrench ``action``."""
+        physics = self._physics()
+        act = self._check_action(action)
+        if self._declared_blocked:
+            return self._finish_blocked()
+        in_contact = (
+            float(np.linalg.norm(self._last_wrench[:3])) > self.gait_contact_force
+            or self._steps - self._last_touch_step <= _GAIT_TOUCH_COOLDOWN_STEPS
+        )
+        plan = self.controller.plan(act, self.frame_skip, in_contact=in_contact)
+        model, data = physics.model, physics.data
+        reason: str | None = None
+        ctrl = data.ctrl
+        ids = physics.actuator_ids
+        sensordata = data.sensordata
+        adr = physics.ft_force_adr
+        # Cheap per-tick screen: |F_env| <= |raw| + tool weight, so only readings near the
+        # limit pay for the exact gravity-compensated norm.
+        screen = self.force_limit - physics.tool_mass * 9.81
+        raw_peak = np.zeros(3)
+        raw_peak_norm = -1.0
+        fx0, fy0, fz0 = sensordata[adr : adr + 3].tolist()
+        rise_limit = self.touch_force_rise if self.touch_force_rise is not None else math.inf
+        touched = False
+        for k in range(self.frame_skip):
+            ctrl[ids] = plan.lengths[k].ravel()
+            mujoco.mj_step(model, data)
+            fx, fy, fz = sensordata[adr : adr + 3].tolist()
+            norm = math.sqrt(fx * fx + fy * fy + fz * fz)
+            if norm > raw_peak_norm:
+                raw_peak_norm = norm
+                raw_peak[:] = (fx, fy, fz)
+            if norm > screen and self._true_tool_force() > self.force_limit:
+                reason = "force_limit"
+                break
+            if not touched and math.sqrt((fx - fx0) ** 2 + (fy - fy0) ** 2 + (fz - fz0) ** 2) > rise_limit:
+                # Touch reflex: the onboard controller ends the motion segment on a force pulse.
+                touched = True
+                self._last_touch_step = self._steps
+                self.controller.stop_body(plan, k)
+        step_peak = self._true_tool_force(raw_peak)
+        self._steps += 1
+        self._stance_legs = self.controller.gait.stance_legs()
+        self._peak_force = max(self._peak_force, step_peak)
+        reason = reason or self._check_failure()
+        unstable = reason == "sim_unstable"
+        if unstable:
+            self._make_state_finite()
+        if reason is None and self._is_success():
+            reason = "success"
+        self._terminated_reason = reason
+        terms = self._reward_terms(step_peak, success=reason == "success")
+        obs = self._get_obs(step_peak_force=step_peak)
+        info = self._get_info(reward_terms=terms, limited=plan.workspace_limited, touched=touched)
+        if self.render_mode == "human":
+            self.render()
+        return obs, float(sum(terms.values())), reason is not None, False, info
+
+    def declare_blocked(self) -> None:
+        """The policy's deliberate safe stop ("the door is blocked"); ends the episode at the next step."""
+        self._declared_blocked = True
+
+    def render(self) -> NDArray[np.uint8] | None:
+        """An RGB frame (``rgb_array``) or an update of the interactive viewer (``human``)."""
+        physics = self._physics()
+        if self.render_mode == "rgb_array":
+            if self._renderer is None or self._renderer_model is not physics.model:
+                self._close_renderer()
+                self._renderer = mujoco.Renderer(physics.model, self.height, self.width)
+                self._renderer_model = physics.model
+            self._renderer.update_scene(physics.data, camera=self.camera)
+            return self._renderer.render()
+        if self.render_mode == "human":
+            from mujoco import viewer  # needs a display: imported only when asked for
+
+            if self._viewer is None:
+                self._viewer = viewer.launch_passive(physics.model, physics.data)
+            self._viewer.sync()
+        return None
+
+    def close(self) -> None:
+        """Release the renderer and viewer."""
+        self._close_renderer()
+        if self._viewer is not None:
+            self._viewer.close()
+            self._viewer = None
+
+    # ------------------------------------------------------------------
+    # Internals
+    # ------------------------------------------------------------------
+    def _physics(self) -> HexdoorPhysics:
+        if self.physics is None:
+            raise RuntimeError("call reset() before step() or render()")
+        return self.physics
+
+    def _close_renderer(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def _load_scene(self, scenario: Scenario) -> None:
+        door = scenario.door_parameters()
+        key = tuple(sorted(door.items()))
+        model = self._models.get(key)
+        if model is None:
+            if len(self._models) > 16:
+                self._models.clear()
+            model = build_scene(geometry=self.geometry, **door)
+            self._models[key] = model
+        if self.physics is None or self.physics.model is not model:
+            self.physics = HexdoorPhysics(model)
+        physics = self.physics
+        data = physics.data
+        mujoco.mj_resetDataKeyframe(model, data, model.key(C.HOME_KEY).id)
+        x, y, yaw = scenario.start_pose(self.geometry)
+        q = physics.root_qpos
+        data.qpos[q : q + 3] = [x, y, self.geometry.home_body_height]
+        data.qpos[q + 3 : q + 7] = [np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]
+        mujoco.mj_forward(model, data)
+        # Let the robot take its weight (servo sag, foot contacts) so the episode starts at rest.
+        for _ in range(_SETTLE_TICKS):
+            mujoco.mj_step(model, data)
+        data.time = 0.0
+        mujoco.mj_forward(model, data)
+        self._start_pose_world = physics.body_pose()
+
+    def _check_action(self, action: NDArray[Any]) -> FloatArray:
+        arr = np.asarray(action, dtype=np.float64)
+        if arr.shape != (6,):
+            raise ValueError(f"action must have shape (6,), got {arr.shape}")
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"action must be finite, got {arr.tolist()}")
+        return np.clip(arr, -1.0, 1.0)
+
+    def _true_tool_force(self, raw: FloatArray | None = None) -> float:
+        """Ground-truth magnitude of the environment's force on the tool (N).
+
+        ``raw`` is a raw force-sensor reading (default: the current one); the tool's
+        weight is removed with the true sensor orientation.
+        """
+        physics = self._physics()
+        if raw is None:
+            a = physics.ft_force_adr
+            raw = physics.data.sensordata[a : a + 3]
+        rot = physics.data.site_xmat[physics.ft_site_id].reshape(3, 3)
+        weight = physics.tool_mass * (rot.T @ _GRAVITY_WORLD)
+        return float(np.linalg.norm(-raw - weight))
+
+    def _warning_count(self) -> int:
+        return int(self._physics().data.warning.number.sum())
+
+    def _check_failure(self) -> str | None:
+        physics = self._physics()
+        data = physics.data
+        if (
+            self._warning_count() > self._warnings_at_start
+            or not np.all(np.isfinite(data.qpos))
+            or not np.all(np.isfinite(data.qvel))
+            or physics.loop_gap() > 5e-3
+        ):
+            return "sim_unstable"
+        if physics.body_height() < 0.30 or physics.body_tilt() > np.deg2rad(30.0):
+            return "fall"
+        return None
+
+    def _make_state_finite(self) -> None:
+        data = self._physics().data
+        for arr in (data.qpos, data.qvel, data.sensordata):
+            np.nan_to_num(arr, copy=False, nan=0.0, posinf=0.0, neginf=0.0)
+
+    def _is_success(self) -> bool:
+        physics = self._physics()
+        x_body = physics.data.qpos[physics.root_qpos]
+        return bool(x_body > WALL_THICKNESS and np.all(physics.feet_world()[:, 0] > WALL_THICKNESS))
+
+    def _goal_distance(self) -> float:
+        physics = self._physics()
+        body = physics.data.qpos[physics.root_qpos : physics.root_qpos + 2]
+        goal = np.array([WALL_THICKNESS + 1.0, 0.0])
+        return float(np.linalg.norm(body - goal))
+
+    @staticmethod
+    def _reward_names() -> tuple[str, ...]:
+        return ("reward_door", "reward_progress", "reward_force", "reward_success")
+
+    def _reward_terms(self, step_peak: float, *, success: bool) -> dict[str, float]:
+        physics = self._physics()
+        door = physics.door_angle()
+        dist = self._goal_distance()
+        w = self.weights
+        terms = {
+            "reward_door": w["door"] * (door - self._prev_door_angle),
+            "reward_progress": w["progress"] * (self._prev_goal_distance - dist),
+            "reward_force": -w["force"] * max(0.0, step_peak - self.force_soft) / self.force_limit,
+            "reward_success": w["success"] if success else 0.0,
+        }
+        self._prev_door_angle = door
+        self._prev_goal_distance = dist
+        return terms
+
+    def _finish_blocked(self) -> tuple[FloatArray, float, bool, bool, dict[str, Any]]:
+        self._terminated_reason = "blocked"
+        terms = dict.fromkeys(self._reward_names(), 0.0)
+        if self.scenario.locked:
+            terms["reward_success"] = self.weights["success"]
+        obs = self._get_obs(step_peak_force=0.0)
+        info = self._get_info(reward_terms=terms, limited=False)
+        return obs, float(sum(terms.values())), True, False, info
+
+    def _estimated_pose(self) -> FloatArray:
+        """Eq. (5): body pose from the measured chain lengths and the commanded stance feet."""
+        physics = self._physics()
+        lengths = physics.chain_lengths()
+        feet = self.controller.gait.feet
+        try:
+            return kinematics.body_pose_from_stance(
+                lengths, feet, legs=self._stance_legs, geometry=self.geometry
+            )
+        except ValueError:
+            # Lengths momentarily inconsistent (e.g. a servo at its force limit): fall back on
+            # the commanded pose, which the robot also knows.
+            return self.controller.body.pose.copy()
+
+    def _get_obs(self, *, step_peak_force: float) -> FloatArray:
+        physics = self._physics()
+        pose = self._estimated_pose()
+        raw_f, raw_t = physics.ft_raw()
+        wrench = contact_wrench(raw_f, raw_t, pose[:3, :3], physics.tool_mass, physics.tool_com_rcs)
+        reading, self._saturated = self._sensor_model.measure(wrench, self._sensor_rng)
+        self._last_wrench = reading
+        self._estimated = pose
+        obs = np.concatenate(
+            [
+                reading,
+                pose[:3, 3],
+                pose[:3, 0],
+                pose[:3, 1],
+                self.controller.body.velocity,
+                physics.chain_lengths().ravel(),
+                self.controller.gait.offsets(self.controller.body.pose),
+                self.controller.gait.phase_features(),
+            ]
+        )
+        return np.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0)
+
+    def _get_info(
+        self, *, reward_terms: dict[str, float], limited: bool, touched: bool = False
+    ) -> dict[str, Any]:
+        physics = self._physics()
+        reason = self._terminated_reason
+        success = reason == "success"
+        correct = (reason == "blocked") if self.scenario.locked else success
+        body_world = physics.data.qpos[physics.root_qpos : physics.root_qpos + 3]
+        info: dict[str, Any] = {
+            "is_success": success,
+            "termination": reason,
+            "correct_outcome": bool(correct),
+            "scenario": self.scenario.to_dict(),
+            "sim_time": float(physics.data.time),
+            "door_angle": physics.door_angle(),
+            "handle_angle": physics.handle_angle(),
+            "bolt_retraction": physics.bolt_retraction(),
+            "body_position_world": body_world.copy(),
+            "tool_tip_world": physics.data.site_xpos[physics.tool_tip_site_id].copy(),
+            "feet_world": physics.feet_world(),
+            "peak_tool_force": self._peak_force,
+            "ft_saturated": bool(self._saturated),
+            "loop_gap": physics.loop_gap(),
+            "gait_steps": self.controller.gait.steps_taken,
+            "workspace_limited": limited,
+            "touch_reflex": touched,
+            "declared_blocked": self._declared_blocked,
+            "sim_unstable": reason == "sim_unstable",
+        }
+        info.update(reward_terms)
+        return info
+
+    # -- ground truth for evaluation (never part of the observation) -------------
+    def ground_truth(self) -> dict[str, Any]:
+        """Door normal, yaw and handle position in the robot's start frame (for scoring estimates)."""
+        physics = self._physics()
+        start_inv = frames.invert_transform(self._start_pose_world)
+        normal_gcs = frames.point_world_to_gcs(np.array([-1.0, 0.0, 0.0]))  # towards the robot
+        normal_start = start_inv[:3, :3] @ normal_gcs
+        handle = start_inv[:3, :3] @ physics.handle_axis() + start_inv[:3, 3]
+        return {
+            "door_normal_start": normal_start,
+            "door_yaw_deg": float(np.rad2deg(np.arctan2(normal_start[0], normal_start[2]))),
+            "handle_axis_start": handle,
+        }

@@ -1,0 +1,194 @@
+"""The 3-3 (tripod) gait: the legs follow the body when it nears the edge of the workspace.
+
+How the gait decides (once per call of :meth:`TripodGait.plan`, i.e. once per
+environment step):
+
+1. While no tripod is in the air, the body pose is predicted ``lookahead``
+   seconds ahead from the commanded velocity.  If any foot would then be more
+   than ``step_trigger`` (horizontally, in the body frame) from its nominal
+   home position under the body, the tripod holding the worst foot lifts.
+2. Right after a tripod lands, the other tripod steps if any of its feet is
+   more than ``follow_threshold`` off nominal, completing the 3-3 cycle.
+3. A lifted foot moves along a smooth arc (``swing_height`` high) to the spot
+   under the body where it will be nominal ``placement_lead`` seconds after
+   landing (so a walking robot steps ahead of itself), on the floor height the
+   robot started on (the floor is assumed flat).  Offsets beyond
+   ``max_placement`` from nominal are clipped.
+
+No tripod lifts while the tool is pressed against something (the environment
+passes ``hold=True`` when the measured tool force exceeds its
+``gait_contact_force``): unloading three legs shifts the body by a millimetre
+or two, which a stiff contact turns into hundreds of newtons.  Only one tripod
+is ever in the air, so at least three feet always stand.  The
+gait knows only commanded quantities (odometry); it reads nothing from the
+simulator.  While a tripod swings the body keeps following the action; the
+environment stops the body if the stance tripod would leave its workspace.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from hexdoor_env.body_control import rotation_vectors_to_matrices
+from hexdoor_env.geometry import DEFAULT_GEOMETRY, TRIPODS, RobotGeometry
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+#: Leg indices (0-based) of the two tripods.
+TRIPOD_INDICES: tuple[NDArray[np.int64], NDArray[np.int64]] = (
+    np.array(TRIPODS[0]) - 1,
+    np.array(TRIPODS[1]) - 1,
+)
+_HORIZONTAL = np.array([0, 2])  # RCS X (right) and Z (back)
+
+
+@dataclass(frozen=True)
+class GaitParams:
+    """Thresholds and timing of the 3-3 gait (SI units)."""
+
+    step_trigger: float = 0.06  # m, predicted foot offset from nominal that starts a step
+    follow_threshold: float = 0.015  # m, the other tripod follows if off by more than this
+    lookahead: float = 0.4  # s, prediction horizon for the trigger
+    swing_duration: float = 0.4  # s
+    swing_height: float = 0.05  # m, foot clearance at mid-swing
+    placement_lead: float = 0.4  # s, feet land where they are nominal this long after landing
+    max_placement: float = 0.09  # m, largest landing offset from the nominal foot position
+
+    def __post_init__(self) -> None:
+        for name in ("step_trigger", "lookahead", "swing_duration", "swing_height", "max_placement"):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value <= 0.0:
+                raise ValueError(f"GaitParams.{name}={value!r} must be > 0")
+        if not 0.0 <= self.follow_threshold < self.step_trigger:
+            raise ValueError(
+                f"GaitParams.follow_threshold={self.follow_threshold!r} must be in [0, step_trigger)"
+            )
+
+
+def predict_pose(pose: FloatArray, velocity: FloatArray, horizon: float) -> FloatArray:
+    """Body pose ``horizon`` seconds ahead at constant velocity (v, w in the GCS)."""
+    out = np.array(pose, dtype=np.float64)
+    out[:3, 3] += velocity[:3] * horizon
+    out[:3, :3] = rotation_vectors_to_matrices(velocity[None, 3:] * horizon)[0] @ pose[:3, :3]
+    return out
+
+
+class TripodGait:
+    """Foot targets (odometry GCS) for every control tick."""
+
+    def __init__(self, geometry: RobotGeometry = DEFAULT_GEOMETRY, params: GaitParams | None = None) -> None:
+        self.geometry = geometry
+        self.params = params or GaitParams()
+        self._nominal = geometry.home_feet_rcs  # (6, 3) feet in the RCS at home
+        self.reset(geometry.home_feet_rcs)
+
+    def reset(self, feet: FloatArray) -> None:
+        """All six feet planted at ``feet`` (6, 3), odometry GCS."""
+        self.feet = np.array(feet, dtype=np.float64)
+        self.ground_height = float(np.mean(self.feet[:, 1]))
+        self.swing_tripod = -1  # -1: all feet stand; 0 or 1: that tripod is in the air
+        self.swing_elapsed = 0.0
+        self.swing_from = self.feet.copy()
+        self.swing_to = self.feet.copy()
+        self.steps_taken = 0
+        self._just_landed = -1
+
+    # -- decisions ------------------------------------------------------------
+    def offsets(self, pose: FloatArray) -> FloatArray:
+        """Horizontal offset of each planted foot from nominal in the body frame (6,)."""
+        rot, origin = pose[:3, :3], pose[:3, 3]
+        in_body = (self.feet - origin) @ rot
+        return np.linalg.norm((in_body - self._nominal)[:, _HORIZONTAL], axis=1)
+
+    def _landing_targets(self, pose: FloatArray, velocity: FloatArray, tripod: int) -> FloatArray:
+        p = self.params
+        legs = TRIPOD_INDICES[tripod]
+        land = predict_pose(pose, velocity, p.swing_duration)
+        ahead = predict_pose(pose, velocity, p.swing_duration + p.placement_lead)
+        nominal_land = self._nominal[legs] @ land[:3, :3].T + land[:3, 3]
+        target = self._nominal[legs] @ ahead[:3, :3].T + ahead[:3, 3]
+        shift = target - nominal_land
+        shift[:, 1] = 0.0
+        norm = np.linalg.norm(shift, axis=1, keepdims=True)
+        shift *= np.minimum(1.0, p.max_placement / np.maximum(norm, 1e-12))
+        target = nominal_land + shift
+        target[:, 1] = self.ground_height
+        return target
+
+    def _maybe_start_swing(self, pose: FloatArray, velocity: FloatArray) -> None:
+        p = self.params
+        if self._just_landed >= 0:
+            other = 1 - self._just_landed
+            self._just_landed = -1
+            if np.max(self.offsets(pose)[TRIPOD_INDICES[other]]) > p.follow_threshold:
+                self._start_swing(pose, velocity, other)
+                return
+        predicted = self.offsets(predict_pose(pose, velocity, p.lookahead))
+        if np.max(predicted) <= p.step_trigger:
+            return
+        worst = [float(np.max(predicted[idx])) for idx in TRIPOD_INDICES]
+        self._start_swing(pose, velocity, 0 if worst[0] >= worst[1] else 1)
+
+    def _start_swing(self, pose: FloatArray, velocity: FloatArray, tripod: int) -> None:
+        self.swing_tripod = tripod
+        self.swing_elapsed = 0.0
+        self.swing_from = self.feet.copy()
+        self.swing_to = self.feet.copy()
+        self.swing_to[TRIPOD_INDICES[tripod]] = self._landing_targets(pose, velocity, tripod)
+
+    # -- per-tick targets -----------------------------------------------------
+    def plan(
+        self, pose: FloatArray, velocity: FloatArray, ticks: int, dt: float, *, hold: bool = False
+    ) -> tuple[FloatArray, BoolArray]:
+        """Foot targets and stance flags for the next ``ticks`` control periods.
+
+        Decides first whether a tripod lifts (see the module docstring; never while
+        ``hold`` is true), then returns ``(feet, stance)`` of shapes (ticks, 6, 3) and
+        (ticks, 6).  The gait's state is advanced by :meth:`advance`.
+        """
+        if self.swing_tripod < 0 and not hold:
+            self._maybe_start_swing(pose, velocity)
+        feet = np.broadcast_to(self.feet, (ticks, 6, 3)).copy()
+        stance = np.ones((ticks, 6), dtype=bool)
+        if self.swing_tripod >= 0:
+            legs = TRIPOD_INDICES[self.swing_tripod]
+            t = self.swing_elapsed + dt * np.arange(1, ticks + 1)
+            s = np.clip(t / self.params.swing_duration, 0.0, 1.0)
+            blend = s * s * (3.0 - 2.0 * s)  # smoothstep: zero velocity at lift-off and touch-down
+            start, end = self.swing_from[legs], self.swing_to[legs]
+            path = start + blend[:, None, None] * (end - start)
+            # sin^2 lifts and lands with zero vertical speed (a plain sine lands at 0.4 m/s).
+            path[:, :, 1] += self.params.swing_height * (np.sin(np.pi * s) ** 2)[:, None]
+            feet[:, legs] = path
+            stance[:, legs] = (s >= 1.0)[:, None]
+        return feet, stance
+
+    def advance(self, ticks: int, dt: float) -> None:
+        """Advance the gait's clock by ``ticks`` control periods."""
+        if self.swing_tripod < 0:
+            return
+        self.swing_elapsed += ticks * dt
+        if self.swing_elapsed >= self.params.swing_duration - 1e-12:
+            self.feet = self.swing_to.copy()
+            self._just_landed = self.swing_tripod
+            self.swing_tripod = -1
+            self.swing_elapsed = 0.0
+            self.steps_taken += 1
+
+    def phase_features(self) -> FloatArray:
+        """``[all standing, tripod 1-3-5 in the air, tripod 2-4-6 in the air, swing progress]``."""
+        out = np.zeros(4)
+        out[self.swing_tripod + 1] = 1.0
+        if self.swing_tripod >= 0:
+            out[3] = self.swing_elapsed / self.params.swing_duration
+        return out
+
+    def stance_legs(self) -> tuple[int, ...]:
+        """1-based numbers of the legs on the ground now."""
+        if self.swing_tripod < 0:
+            return (1, 2, 3, 4, 5, 6)
+        return TRIPODS[1 - self.swing_tripod]
