@@ -158,7 +158,7 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
         gait: GaitParams | None = None,
         force_limit: float = 250.0,
         force_soft: float = 100.0,
-        touch_force_rise: float | None = 15.0,
+        touch_force_rise: float | None = 20.0,
         gait_contact_force: float = 40.0,
         w_door: float = 10.0,
         w_progress: float = 10.0,
@@ -542,14 +542,26 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
 
     # -- ground truth for evaluation (never part of the observation) -------------
     def ground_truth(self) -> dict[str, Any]:
-        """Door normal, yaw and handle position in the robot's start frame (for scoring estimates)."""
+        """Door and handle in the robot's start frame (the odometry GCS), for scoring estimates only.
+
+        Returns ``door_normal_start`` (unit normal of the door plane pointing at the robot),
+        ``door_yaw_deg`` (Eq. 12's yaw, atan2(x_n, z_n)), ``door_point_start`` (a point of the
+        robot-side door plane), ``handle_origin_start`` (the paper's DCS origin: the handle axis
+        where it meets the door plane) and ``handle_axis_start`` (the same axis at the lever).
+        """
         physics = self._physics()
         start_inv = frames.invert_transform(self._start_pose_world)
-        normal_gcs = frames.point_world_to_gcs(np.array([-1.0, 0.0, 0.0]))  # towards the robot
-        normal_start = start_inv[:3, :3] @ normal_gcs
-        handle = start_inv[:3, :3] @ physics.handle_axis() + start_inv[:3, 3]
+
+        def to_start(p_world: FloatArray) -> FloatArray:
+            p = frames.point_world_to_gcs(p_world)
+            return start_inv[:3, :3] @ p + start_inv[:3, 3]
+
+        normal_start = start_inv[:3, :3] @ frames.point_world_to_gcs(np.array([-1.0, 0.0, 0.0]))
+        axis_world = physics.data.site_xpos[physics.handle_axis_site_id]
         return {
             "door_normal_start": normal_start,
             "door_yaw_deg": float(np.rad2deg(np.arctan2(normal_start[0], normal_start[2]))),
-            "handle_axis_start": handle,
+            "door_point_start": to_start(np.array([0.0, 0.0, 1.0])),
+            "handle_origin_start": to_start(np.array([0.0, axis_world[1], axis_world[2]])),
+            "handle_axis_start": to_start(axis_world),
         }

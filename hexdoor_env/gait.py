@@ -53,7 +53,7 @@ class GaitParams:
     step_trigger: float = 0.06  # m, predicted foot offset from nominal that starts a step
     follow_threshold: float = 0.015  # m, the other tripod follows if off by more than this
     lookahead: float = 0.4  # s, prediction horizon for the trigger
-    swing_duration: float = 0.4  # s
+    swing_duration: float = 0.5  # s, of which 0.1 s unloading and 0.1 s loading
     swing_height: float = 0.05  # m, foot clearance at mid-swing
     placement_lead: float = 0.4  # s, feet land where they are nominal this long after landing
     max_placement: float = 0.09  # m, largest landing offset from the nominal foot position
@@ -75,6 +75,36 @@ def predict_pose(pose: FloatArray, velocity: FloatArray, horizon: float) -> Floa
     out[:3, 3] += velocity[:3] * horizon
     out[:3, :3] = rotation_vectors_to_matrices(velocity[None, 3:] * horizon)[0] @ pose[:3, :3]
     return out
+
+
+def swing_path(start: FloatArray, end: FloatArray, s: FloatArray, height: float) -> FloatArray:
+    """Foot positions along a swing, shape (len(s), n_feet, 3), for swing progress ``s`` in [0, 1].
+
+    Three parts.  Unload (first 20 %): the foot rises only 0.1 mm, so the body's weight
+    moves onto the stance tripod over tens of milliseconds (the legs are stiff: a leg
+    unloads within ~0.05 mm, and doing that in a few ms jolts the body by ~15 N at the
+    tool).  Arc (middle 60 %): up to ``height`` and across, smoothstep in both
+    directions.  Load (last 20 %): the last 0.6 mm down, slowly, because the stance legs
+    have sagged by about 0.5 mm and the foot meets the floor that much early.
+    """
+    a = 0.2
+    unload_height, load_height = 1e-4, 6e-4
+    u = np.clip((s - a) / (1.0 - 2.0 * a), 0.0, 1.0)
+    blend = u * u * (3.0 - 2.0 * u)
+    rise = np.clip(s / a, 0.0, 1.0)
+    fall = np.clip((1.0 - s) / a, 0.0, 1.0)
+    lift = np.where(
+        s < a,
+        unload_height * rise * rise * (3.0 - 2.0 * rise),
+        np.where(
+            s > 1.0 - a,
+            load_height * fall * fall * (3.0 - 2.0 * fall),
+            unload_height + (load_height - unload_height) * u + height * np.sin(np.pi * u) ** 2,
+        ),
+    )
+    path = start + blend[:, None, None] * (end - start)
+    path[:, :, 1] += lift[:, None]
+    return path
 
 
 class TripodGait:
@@ -158,12 +188,7 @@ class TripodGait:
             legs = TRIPOD_INDICES[self.swing_tripod]
             t = self.swing_elapsed + dt * np.arange(1, ticks + 1)
             s = np.clip(t / self.params.swing_duration, 0.0, 1.0)
-            blend = s * s * (3.0 - 2.0 * s)  # smoothstep: zero velocity at lift-off and touch-down
-            start, end = self.swing_from[legs], self.swing_to[legs]
-            path = start + blend[:, None, None] * (end - start)
-            # sin^2 lifts and lands with zero vertical speed (a plain sine lands at 0.4 m/s).
-            path[:, :, 1] += self.params.swing_height * (np.sin(np.pi * s) ** 2)[:, None]
-            feet[:, legs] = path
+            feet[:, legs] = swing_path(self.swing_from[legs], self.swing_to[legs], s, self.params.swing_height)
             stance[:, legs] = (s >= 1.0)[:, None]
         return feet, stance
 

@@ -1,0 +1,505 @@
+"""Throughput of ``HexDoor-v0`` next to raw ``mj_step`` of the same scene, and where the overhead goes.
+
+Run ``python -m bench.bench_env [--json PATH] [--seconds S]``.  In one process, pinned to one core:
+
+1. **raw**: bare ``mujoco.mj_step`` calls on the env's own model and a copy of its data right after
+   ``reset(seed=0)`` (the robot standing in front of the door, ``ctrl`` held at the settled set-points);
+2. **env**: ``env.step`` of ``gym.make("HexDoor-v0")`` (with Gymnasium's default wrappers) for three
+   action streams, resetting whenever an episode ends (resets are inside the timed loop, as in
+   training):
+
+   * ``random``: uniform random actions (seeded), random scenarios from ``reset(seed=0)``;
+   * ``walk``: the constant action ``[-1, 0, 0, 0, 0, 0]`` (full speed to the robot's left, parallel
+     to the door): the 3-3 gait steps all the time;
+   * ``push``: ``[0, 0, -0.3, 0, 0, 0]`` (forward at 0.3 of full speed) from 0.1 m in front of the door,
+     facing it square on: most of the run the tool presses on the latched door.
+
+   For each the env steps/s, simulated seconds per wall second and the ratio
+   ``env steps/s * frame_skip / raw steps/s`` (the share of raw physics throughput the env delivers;
+   the project's goal is 0.8) are reported;
+3. **profile**: one more pass of each stream with timers wrapped around ``mujoco.mj_step``, the control
+   layer (``controller.plan`` and inside it the Eq. 7 rollout, the gait and the batched IK; the touch
+   reflex ``controller.stop_body``), the observation ``_get_obs`` (and inside it Eq. 5,
+   ``body_pose_from_stance``) and the info ``_get_info``: microseconds per env step and share of
+   ``env.step``; "rest" is the per-tick loop of ``step`` itself, the failure checks, the reward and the
+   Gymnasium wrappers;
+4. **vector envs**: Stable-Baselines3 ``DummyVecEnv`` with one env against ``SubprocVecEnv`` with two
+   worker processes (on every core the process may use, not pinned), random actions, env steps/s each
+   and the speed-up.
+
+The repeats of the single-core cases are interleaved, so that a slow phase of the machine hits every case
+alike; medians are reported.  Machines vary: the CPU speed of these shared machines changes by up to
+about 1.7x between runs, so only the ratios measured in one run mean anything, never the absolute
+steps/s.  Absolute numbers of one run can be compared with ``bench.bench_scene`` only when both ran in
+the same process (``python -m bench.run_all``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import importlib
+import json
+import os
+import platform
+import statistics
+import sys
+import time
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+import hexdoor_env  # noqa: F401  (registers HexDoor-v0)
+from bench.bench_scene import pin_to_one_core
+
+ENV_ID = "HexDoor-v0"
+SIM_SECONDS = 20.0  # s of simulated time per timed run of each case
+REPEATS = 3
+VEC_SECONDS = 20.0  # s of simulated time per env for the vector-env comparison
+VEC_WARMUP_STEPS = 10  # untimed vector-env steps before the timed ones
+RATIO_GOAL = 0.8  # env physics throughput / raw mj_step throughput the project aims at
+WALK_ACTION = (-1.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # -X_R: full speed to the robot's left
+PUSH_ACTION = (0.0, 0.0, -0.3, 0.0, 0.0, 0.0)  # -Z_R: forward, 0.03 m/s
+# Square on to the door (so the walk stays parallel to the wall and the push hits the leaf).
+SQUARE = {"door_yaw_deg": 0.0, "lateral_offset": 0.0}
+PUSH_SCENARIO = {**SQUARE, "door_distance": 0.10}  # tool tip 0.1 m from the door: contact after ~3 s
+WALK_SCENARIO = {**SQUARE, "door_distance": 0.30}
+
+FloatArray = NDArray[np.float64]
+
+
+# ---------------------------------------------------------------------------
+# Cases
+# ---------------------------------------------------------------------------
+@dataclass
+class EnvCase:
+    """One action stream on its own env; the env is reset to the same start before every run."""
+
+    name: str
+    action: Callable[[np.random.Generator], FloatArray]
+    options: dict[str, Any] | None
+    env: Any = None
+    runs: list[dict[str, float]] = field(default_factory=list)
+
+    def start(self) -> np.random.Generator:
+        """Reset to the case's start (seed 0) and return the action generator (seed 0)."""
+        self.env.reset(seed=0, options=self._options())
+        return np.random.default_rng(0)
+
+    def _options(self) -> dict[str, Any] | None:
+        return None if self.options is None else {"scenario": dict(self.options)}
+
+
+def _random_action(rng: np.random.Generator) -> FloatArray:
+    return rng.uniform(-1.0, 1.0, size=6)
+
+
+def _constant(action: Sequence[float]) -> Callable[[np.random.Generator], FloatArray]:
+    value = np.asarray(action, dtype=np.float64)
+
+    def act(_rng: np.random.Generator) -> FloatArray:
+        return value
+
+    return act
+
+
+def make_cases() -> list[EnvCase]:
+    """The three action streams, each on its own ``gym.make(ENV_ID)``."""
+    cases = [
+        EnvCase("random", _random_action, None),
+        EnvCase("walk", _constant(WALK_ACTION), WALK_SCENARIO),
+        EnvCase("push", _constant(PUSH_ACTION), PUSH_SCENARIO),
+    ]
+    for case in cases:
+        case.env = gym.make(ENV_ID)
+    return cases
+
+
+# ---------------------------------------------------------------------------
+# Measurements
+# ---------------------------------------------------------------------------
+def raw_run(env: Any, steps: int) -> float:
+    """Steps/s of bare ``mj_step`` on the env's model from its ``reset(seed=0)`` state, ctrl held."""
+    env.reset(seed=0)
+    physics = env.unwrapped.physics
+    model = physics.model
+    data = copy.copy(physics.data)  # leave the env's own data alone
+    step = mujoco.mj_step
+    start = time.perf_counter()
+    for _ in range(steps):
+        step(model, data)
+    return steps / (time.perf_counter() - start)
+
+
+def env_run(case: EnvCase, steps: int) -> dict[str, float]:
+    """``steps`` env steps of one case from its start, resetting when an episode ends (timed)."""
+    env = case.env
+    rng = case.start()
+    dt = float(env.unwrapped.physics.model.opt.timestep)
+    sim_time = 0.0
+    prev_time = 0.0
+    episodes_ended = 0
+    reset_wall = 0.0
+    step = env.step
+    start = time.perf_counter()
+    for _ in range(steps):
+        _, _, terminated, truncated, info = step(case.action(rng))
+        sim_time += info["sim_time"] - prev_time
+        prev_time = info["sim_time"]
+        if terminated or truncated:
+            episodes_ended += 1
+            t0 = time.perf_counter()
+            env.reset(options=case._options())
+            reset_wall += time.perf_counter() - t0
+            prev_time = 0.0
+    wall = time.perf_counter() - start
+    frame_skip = env.unwrapped.frame_skip
+    return {
+        "env_steps_per_s": steps / wall,
+        "sim_s_per_wall_s": sim_time / wall,
+        "physics_steps_per_s": sim_time / dt / wall,  # ticks actually simulated (a stop may cut a step)
+        "env_steps_per_s_without_resets": steps / max(wall - reset_wall, 1e-12),
+        "episodes_ended": episodes_ended,
+        "reset_wall_s": reset_wall,
+        "wall_s": wall,
+        "ticks_per_step": sim_time / dt / steps,
+        "frame_skip": frame_skip,
+    }
+
+
+class _Timers:
+    """Cumulative wall time and call counts of wrapped callables."""
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = {}
+        self.calls: dict[str, int] = {}
+
+    def wrap(self, label: str, func: Callable[..., Any]) -> Callable[..., Any]:
+        self.seconds.setdefault(label, 0.0)
+        self.calls.setdefault(label, 0)
+        clock = time.perf_counter
+
+        def timed(*args: Any, **kwargs: Any) -> Any:
+            t0 = clock()
+            try:
+                return func(*args, **kwargs)
+            finally:
+                self.seconds[label] += clock() - t0
+                self.calls[label] += 1
+
+        return timed
+
+
+@contextmanager
+def _patched(targets: Sequence[tuple[object, str, str]], timers: _Timers) -> Iterator[list[str]]:
+    """Replace ``obj.attr`` by a timed wrapper for each ``(obj, attr, label)`` that exists; undo after.
+
+    Module attributes (``mujoco.mj_step``, ``kinematics.inverse_kinematics_batch``) are looked up at
+    call time by the env, so wrapping them in their module reaches every call; methods are wrapped on
+    the instance.  Returns the labels that could be wrapped (a renamed function is skipped, not fatal).
+    """
+    undo: list[tuple[object, str, Any, bool]] = []
+    labels = []
+    try:
+        for obj, attr, label in targets:
+            if not hasattr(obj, attr):
+                continue
+            had_own = attr in getattr(obj, "__dict__", {})
+            original = getattr(obj, attr)
+            undo.append((obj, attr, original, had_own))
+            setattr(obj, attr, timers.wrap(label, original))
+            labels.append(label)
+        yield labels
+    finally:
+        for obj, attr, original, had_own in reversed(undo):
+            if had_own:
+                setattr(obj, attr, original)
+            else:
+                delattr(obj, attr)  # an instance attribute shadowing the class's method
+
+
+def profile_run(case: EnvCase, steps: int) -> dict[str, Any]:
+    """Where one env step's time goes (us per env step and share of ``env.step``), for one case."""
+    from hexdoor_env import door_env, kinematics
+
+    env = case.env
+    unwrapped = env.unwrapped
+    controller = unwrapped.controller
+    rng = case.start()
+    timers = _Timers()
+    # (object, attribute, label); "a/b" is part of "a".
+    targets: list[tuple[object, str, str]] = [
+        (mujoco, "mj_step", "mj_step"),
+        (controller, "plan", "controller.plan"),
+        (controller.body, "rollout", "controller.plan/mass_damper.rollout"),
+        (controller.gait, "plan", "controller.plan/gait.plan"),
+        # inside plan and stop_body (the touch reflex re-plans the rest of the step)
+        (kinematics, "inverse_kinematics_batch", "controller.plan/inverse_kinematics_batch (+ stop_body)"),
+        (controller, "stop_body", "controller.stop_body"),
+        (unwrapped, "_get_obs", "_get_obs"),
+        (door_env.kinematics, "body_pose_from_stance", "_get_obs/body_pose_from_stance"),
+        (unwrapped, "_get_info", "_get_info"),
+    ]
+    step_wall = 0.0
+    resets = 0
+    with _patched(targets, timers) as labels:
+        for _ in range(steps):
+            action = case.action(rng)
+            t0 = time.perf_counter()
+            _, _, terminated, truncated, _ = env.step(action)
+            step_wall += time.perf_counter() - t0
+            if terminated or truncated:
+                # The reset's own mj_step calls (the 0.3 s settle) must not count as step time.
+                saved = dict(timers.seconds), dict(timers.calls)
+                env.reset(options=case._options())
+                timers.seconds, timers.calls = saved
+                resets += 1
+    top = [label for label in labels if "/" not in label]
+    parts: dict[str, dict[str, float]] = {}
+    for label in labels:
+        seconds = timers.seconds[label]
+        parts[label] = {
+            "us_per_env_step": 1e6 * seconds / steps,
+            "fraction_of_step": seconds / step_wall,
+            "calls_per_env_step": timers.calls[label] / steps,
+            "us_per_call": 1e6 * seconds / max(timers.calls[label], 1),
+        }
+    rest = step_wall - sum(timers.seconds[label] for label in top)
+    parts["rest"] = {
+        "us_per_env_step": 1e6 * rest / steps,
+        "fraction_of_step": rest / step_wall,
+        "calls_per_env_step": 1.0,
+        "us_per_call": 1e6 * rest / steps,
+    }
+    overhead = step_wall - timers.seconds.get("mj_step", 0.0)
+    return {
+        "steps": steps,
+        "episodes_ended": resets,
+        "us_per_env_step": 1e6 * step_wall / steps,
+        "overhead_us_per_env_step": 1e6 * overhead / steps,
+        "overhead_fraction": overhead / step_wall,
+        "parts": parts,
+    }
+
+
+def _load_average() -> float | None:
+    return os.getloadavg()[0] if hasattr(os, "getloadavg") else None
+
+
+def _make_env() -> gym.Env[Any, Any]:
+    # A worker process must register HexDoor-v0 itself (cloudpickle sends this function by value
+    # when this file runs as __main__, without the module's imports).
+    importlib.import_module("hexdoor_env")
+    return gym.make(ENV_ID)
+
+
+def vec_run(n_envs: int, subprocess: bool, vec_steps: int) -> dict[str, float]:
+    """Env steps/s of an SB3 vector env of ``n_envs`` ``HexDoor-v0`` under random actions.
+
+    Vector envs reset a finished env by themselves.  Creation, the first reset and a few warm-up steps
+    are not timed.
+    """
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    fns = [_make_env] * n_envs
+    vec = SubprocVecEnv(fns) if subprocess else DummyVecEnv(fns)
+    try:
+        vec.seed(0)
+        vec.reset()
+        rng = np.random.default_rng(0)
+        for _ in range(VEC_WARMUP_STEPS):  # first calls in a fresh process are slower
+            vec.step(rng.uniform(-1.0, 1.0, size=(n_envs, 6)).astype(np.float32))
+        actions = rng.uniform(-1.0, 1.0, size=(vec_steps, n_envs, 6)).astype(np.float32)
+        start = time.perf_counter()
+        dones = 0
+        for k in range(vec_steps):
+            _, _, done, _ = vec.step(actions[k])
+            dones += int(done.sum())
+        wall = time.perf_counter() - start
+    finally:
+        vec.close()
+    return {
+        "n_envs": n_envs,
+        "vec_steps": vec_steps,
+        "env_steps_per_s": n_envs * vec_steps / wall,
+        "episodes_ended": dones,
+        "wall_s": wall,
+    }
+
+
+# ---------------------------------------------------------------------------
+# Report
+# ---------------------------------------------------------------------------
+def print_report(result: dict[str, Any]) -> None:
+    """The tables on stdout."""
+    print(
+        f"\nHexDoor-v0 throughput, one core (cpu {result['cpu']}), {result['env_steps']} env steps "
+        f"({result['sim_seconds']:g} s simulated) x {result['repeats']} repeats, "
+        f"frame_skip {result['frame_skip']}, mujoco {result['mujoco']}"
+    )
+    print("(machines vary ~1.7x between runs: compare only the ratios within this run)")
+    load = result["machine"]["load_average_1min"]
+    if load["start"] is not None:
+        print(f"(1-min load average {load['start']:.2f} at the start, {load['end']:.2f} at the end)\n")
+    raw = result["raw"]["steps_per_s"]
+    print(f"raw mj_step from the reset state: {raw:8.0f} steps/s = {raw * result['dt']:.1f} x real time")
+    head = (
+        f"{'case':8s} {'env st/s':>9s} {'min':>7s} {'max':>7s} {'sim s/s':>8s} {'phys st/s':>10s} "
+        f"{'env/raw':>8s} {'goal':>5s} {'resets':>6s} {'st/s w/o resets':>16s}"
+    )
+    print(head)
+    print("-" * len(head))
+    for name, case in result["env"].items():
+        print(
+            f"{name:8s} {case['env_steps_per_s']:9.1f} {case['env_steps_per_s_min']:7.1f} "
+            f"{case['env_steps_per_s_max']:7.1f} {case['sim_s_per_wall_s']:8.2f} "
+            f"{case['physics_steps_per_s']:10.0f} {case['ratio_env_over_raw']:8.3f} {RATIO_GOAL:5.2f} "
+            f"{case['episodes_ended']:6d} {case['env_steps_per_s_without_resets']:16.1f}"
+        )
+    print("\nenv/raw = env steps/s * frame_skip / raw steps/s")
+
+    print("\nper-part profile of one env step (us per env step, % of env.step)")
+    names = list(result["profile"])
+    labels: list[str] = []
+    for name in names:
+        for label in result["profile"][name]["parts"]:
+            if label not in labels:
+                labels.append(label)
+    print(f"{'part':44s}" + "".join(f"{n:>20s}" for n in names))
+    for label in labels:
+        shown = "  " + label.split("/", 1)[1] if "/" in label else label
+        row = f"{shown:44s}"
+        for name in names:
+            part = result["profile"][name]["parts"].get(label)
+            cell = f"{part['us_per_env_step']:10.0f} {100 * part['fraction_of_step']:6.1f} % " if part else ""
+            row += f"{cell:20s}"
+        print(row)
+    row = f"{'env.step total':44s}"
+    for name in names:
+        row += f"{result['profile'][name]['us_per_env_step']:10.0f} {100.0:6.1f} % "
+    print(row)
+    row = f"{'mj_step us per call (raw: ' + format(1e6 / raw, '.1f') + ')':44s}"
+    for name in names:
+        row += f"{result['profile'][name]['parts']['mj_step']['us_per_call']:10.1f}{'':10s}"
+    print(row)
+    row = f"{'everything but mj_step':44s}"
+    for name in names:
+        p = result["profile"][name]
+        row += f"{p['overhead_us_per_env_step']:10.0f} {100 * p['overhead_fraction']:6.1f} % "
+    print(row)
+
+    vec = result["vec"]
+    print(
+        f"\nSB3 vector envs, random actions ({vec['cores']} cores available, {vec['vec_seconds']:g} s "
+        f"simulated per env):"
+    )
+    print(f"  DummyVecEnv   x1: {vec['dummy_1']['env_steps_per_s']:7.1f} env steps/s")
+    print(f"  SubprocVecEnv x2: {vec['subproc_2']['env_steps_per_s']:7.1f} env steps/s")
+    print(f"  speed-up: {vec['speedup']:.2f}x")
+
+
+def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
+    """Run the benchmark, print the tables, optionally write JSON; return the result dict."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
+    parser.add_argument("--json", type=Path, default=None, help="write the results to this JSON file")
+    parser.add_argument(
+        "--seconds", type=float, default=SIM_SECONDS, help="simulated seconds per timed run of each case"
+    )
+    parser.add_argument("--repeats", type=int, default=REPEATS)
+    parser.add_argument(
+        "--vec-seconds", type=float, default=VEC_SECONDS, help="simulated seconds per env, vector envs"
+    )
+    args = parser.parse_args(argv)
+    if args.seconds <= 0 or args.vec_seconds <= 0 or args.repeats < 1:
+        parser.error("--seconds and --vec-seconds must be > 0, --repeats >= 1")
+
+    load_start = _load_average()
+    cores = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
+    core = pin_to_one_core()
+    cases = make_cases()
+    unwrapped = cases[0].env.unwrapped
+    frame_skip = int(unwrapped.frame_skip)
+    cases[0].env.reset(seed=0)
+    dt = float(unwrapped.physics.model.opt.timestep)
+    env_steps = max(1, round(args.seconds / (frame_skip * dt)))
+    raw_steps = env_steps * frame_skip
+
+    raw_runs: list[float] = []
+    for _ in range(args.repeats):
+        raw_runs.append(raw_run(cases[0].env, raw_steps))
+        for case in cases:
+            case.runs.append(env_run(case, env_steps))
+    raw = float(statistics.median(raw_runs))
+    env_result: dict[str, dict[str, Any]] = {}
+    for case in cases:
+        med = {key: float(statistics.median(r[key] for r in case.runs)) for key in case.runs[0]}
+        sps = [r["env_steps_per_s"] for r in case.runs]
+        env_result[case.name] = {
+            **med,
+            "episodes_ended": int(case.runs[0]["episodes_ended"]),
+            "frame_skip": frame_skip,
+            "env_steps_per_s_min": min(sps),
+            "env_steps_per_s_max": max(sps),
+            "env_steps_per_s_runs": sps,
+            "ratio_env_over_raw": med["env_steps_per_s"] * frame_skip / raw,
+            "ratio_physics_steps_over_raw": med["physics_steps_per_s"] / raw,
+            "meets_goal": bool(med["env_steps_per_s"] * frame_skip / raw >= RATIO_GOAL),
+        }
+    profile = {case.name: profile_run(case, env_steps) for case in cases}
+    for case in cases:
+        case.env.close()
+
+    # Vector envs: give the process back every core it had, or both workers share one.
+    if cores and hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, set(cores))
+    vec_steps = max(1, round(args.vec_seconds / (frame_skip * dt)))
+    dummy = vec_run(1, False, vec_steps)
+    subproc = vec_run(2, True, vec_steps)
+
+    result: dict[str, Any] = {
+        "note": "absolute steps/s vary ~1.7x between runs on these machines; compare ratios within one run",
+        "machine": {
+            "platform": platform.platform(),
+            "python": sys.version.split()[0],
+            "cpu_count": os.cpu_count(),
+            # Other processes on the machine slow everything down; this shows whether there were any.
+            "load_average_1min": {"start": load_start, "end": _load_average()},
+        },
+        "mujoco": mujoco.__version__,
+        "cpu": core,
+        "dt": dt,
+        "frame_skip": frame_skip,
+        "sim_seconds": args.seconds,
+        "env_steps": env_steps,
+        "repeats": args.repeats,
+        "ratio_goal": RATIO_GOAL,
+        "actions": {"walk": list(WALK_ACTION), "push": list(PUSH_ACTION)},
+        "scenarios": {"random": "reset(seed=0) draws", "walk": WALK_SCENARIO, "push": PUSH_SCENARIO},
+        "raw": {"steps_per_s": raw, "runs": raw_runs, "steps": raw_steps},
+        "env": env_result,
+        "profile": profile,
+        "vec": {
+            "cores": len(cores) or os.cpu_count(),
+            "vec_seconds": args.vec_seconds,
+            "dummy_1": dummy,
+            "subproc_2": subproc,
+            "speedup": subproc["env_steps_per_s"] / dummy["env_steps_per_s"],
+        },
+    }
+    print_report(result)
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(result, indent=2) + "\n")
+        print(f"\nwrote {args.json}")
+    return result
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,143 @@
+"""The ``hexdoor`` command: ``hexdoor eval ...`` (this package) and ``hexdoor train ...`` (:mod:`train.cli`).
+
+Examples::
+
+    hexdoor eval --policy expert --suite paper --episodes 100 --seed 0 --workers 2 --out out/eval
+    hexdoor eval --policy logs/ppo/HexDoor-v0_1/best_model.zip --suite wide --episodes 50 --out out/ppo
+    python -m eval.cli eval --policy scripted --episodes 4 --max-steps 300 --out /tmp/ev --video
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; must precede the first mujoco import
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+
+def _default_workers() -> int:
+    return max(1, min(os.cpu_count() or 1, 8))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser (``eval`` and ``train`` subcommands)."""
+    from hexdoor_env.scenario import SUITES
+
+    parser = argparse.ArgumentParser(prog="hexdoor", description=__doc__.split("\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    ev = sub.add_parser(
+        "eval",
+        help="evaluate a policy on a scenario suite",
+        description="Run a policy on a suite, write results.json/.md, figures and (optionally) a video.",
+    )
+    ev.add_argument(
+        "--policy",
+        default="expert",
+        help="'expert', 'scripted', a saved SB3 model (.zip or its directory) or 'module:Class' "
+        "(default: expert)",
+    )
+    ev.add_argument(
+        "--suite", default="paper", choices=sorted(SUITES), help="scenario suite (default: paper)"
+    )
+    ev.add_argument("--episodes", type=int, default=20, help="number of episodes (default: 20)")
+    ev.add_argument("--seed", type=int, default=0, help="seed of the first episode; episode i uses seed+i")
+    ev.add_argument(
+        "--workers", type=int, default=_default_workers(), help="worker processes (default: CPU count, <= 8)"
+    )
+    ev.add_argument("--out", required=True, help="output directory")
+    ev.add_argument("--video", action="store_true", help="write DIR/episode_<seed>.mp4 of the first episode")
+    ev.add_argument(
+        "--max-steps",
+        type=int,
+        default=7500,
+        help="max steps per episode, 20 ms each (default: 7500 = 150 s)",
+    )
+    ev.add_argument("--no-progress", action="store_true", help="no progress bar")
+    ev.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    sub.add_parser(
+        "train",
+        help="train a policy (forwards its arguments to train.cli)",
+        add_help=False,  # main() hands everything after `train` to train.cli unparsed
+    )
+    return parser
+
+
+def _train(argv: Sequence[str]) -> int:
+    try:
+        train_cli = importlib.import_module("train.cli")
+    except ImportError as exc:
+        print(f"hexdoor train: the training CLI (train.cli) is not available: {exc}", file=sys.stderr)
+        return 2
+    main = getattr(train_cli, "main", None)
+    if main is None:
+        print("hexdoor train: train.cli has no main(argv)", file=sys.stderr)
+        return 2
+    rc = main(list(argv))
+    return rc if isinstance(rc, int) else 0
+
+
+def _eval(args: argparse.Namespace) -> int:
+    from eval.harness import evaluate
+
+    for name in ("episodes", "workers", "max_steps"):
+        if getattr(args, name) < 1:
+            print(f"hexdoor eval: --{name.replace('_', '-')} must be >= 1", file=sys.stderr)
+            return 2
+    results = evaluate(
+        args.policy,
+        args.suite,
+        args.episodes,
+        args.seed,
+        args.workers,
+        args.out,
+        video=args.video,
+        progress=not args.no_progress,
+        max_steps=args.max_steps,
+        figures=not args.no_figures,
+    )
+    n = results["episodes"]
+    lo, hi = results["success_ci95"]
+    clo, chi = results["correct_outcome_ci95"]
+    wall_median = results["wall_time_s"]["median"]
+    rtf = results["realtime_factor"]
+    first, last = results["seeds"]
+    print(f"{results['policy']} on {results['suite']}: {n} episodes, seeds {first}..{last}")
+    print(
+        f"  success rate          {100 * results['success_rate']:.1f} %  "
+        f"(95 % CI {100 * lo:.1f}-{100 * hi:.1f} %)"
+    )
+    print(
+        f"  correct outcome rate  {100 * results['correct_outcome_rate']:.1f} %  "
+        f"(95 % CI {100 * clo:.1f}-{100 * chi:.1f} %)"
+    )
+    print(f"  outcomes              {results['outcomes']}")
+    if results["failures_by_phase"]:
+        print(f"  failures by phase     {results['failures_by_phase']}")
+    if results["crashes"]:
+        print(f"  crashes               {results['crashes']} (tracebacks in results.json)")
+    print(f"  median wall time per episode  {wall_median:.2f} s")
+    print(f"  sim/wall ratio                {rtf:.2f}" if rtf is not None else "  sim/wall ratio  -")
+    print(
+        f"  total wall time               {results['total_wall_time_s']:.1f} s ({results['workers']} workers)"
+    )
+    print(f"  results in {args.out}/results.json and results.md")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``hexdoor`` console script; returns the exit status."""
+    args_list = list(sys.argv[1:] if argv is None else argv)
+    if args_list and args_list[0] == "train":
+        return _train(args_list[1:])
+    args = build_parser().parse_args(args_list)
+    if args.command == "eval":
+        return _eval(args)
+    return 2  # pragma: no cover - argparse rejects unknown commands
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,574 @@
+"""The paper's force-sensing state machine (Chen, Gao & Pan 2017, Fig. 4) as a policy for ``HexDoor-v0``.
+
+It sees only the observation (the F/T wrench and proprioception) and acts only
+through the 6-D virtual body wrench.  Phases, as in ``shared/paper/equations.md``
+section 2:
+
+1. ``locate_door``: three forward touches O->A, O'->B, O''->C (back+left and
+   back+up between them, Eq. 8); door normal, yaw and pitch from Eqs (9)-(14)
+   (without the inverse printed in Eq. 14).
+2. ``align``: Eq. (15): turn by the yaw (and pitch) so the tool's horizontal rod
+   is normal to the door; the legs follow in the 3-3 gait.
+3. ``locate_handle``: cycles of touch door / back off into the door-lever gap /
+   move right by a bounded distance (Eq. 16); a force pulse on ``X_R`` is the
+   lever's neck; then left by less than a lever length and down until the lever
+   is felt (pulse on ``Y_R``); the handle position from Eq. (17).  If the down
+   move finds nothing, or the rightward search runs out, search leftward; if
+   that fails too, stop with a reason.
+4. ``open_door``: turn the handle along the arc of Eq. (18) until its end stop
+   is felt, then push forward; a push force above ``blocked_force`` that makes no
+   progress means the door is blocked: request a safe stop.
+5. ``walk_through``: release the handle over its top keeping the tool on the door
+   (Eq. 19), walk sideways until the robot's side lines up with the handle
+   (Eq. 20) and walk forward through the doorway (Eq. 21).
+
+Decisions the paper leaves open are documented on :class:`ExpertParams`.  All
+positions are in the robot's odometry frame (the paper's GCS, equal to the RCS at
+the start O).  The implementation is a Python generator: each ``yield`` hands
+one action to the environment and receives the next observation, so the state
+machine reads top to bottom like the paper's flow chart.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Generator
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from hexdoor_env.body_control import MassDamperParams, rotation_vectors_to_matrices
+from hexdoor_env.door_env import OBSERVATION_STRUCTURE
+from hexdoor_env.frames import rot_x, rot_y
+from hexdoor_env.geometry import DEFAULT_GEOMETRY, RobotGeometry
+
+FloatArray = NDArray[np.float64]
+Script = Generator[FloatArray, FloatArray, Any]
+
+_SLICES: dict[str, slice] = {}
+_start = 0
+for _name, _size in OBSERVATION_STRUCTURE.items():
+    _SLICES[_name] = slice(_start, _start + _size)
+    _start += _size
+
+PHASES = ("locate_door", "align", "locate_handle", "open_door", "walk_through", "done", "stopped")
+
+
+@dataclass(frozen=True)
+class ExpertParams:
+    """Every threshold, distance and speed the paper leaves open (SI units).
+
+    Forces are components of the observed wrench (the environment on the tool, RCS).
+    """
+
+    travel_speed: float = 0.08  # m/s, free moves
+    touch_speed: float = 0.02  # m/s, guarded moves towards a contact
+    turn_rate: float = 0.20  # rad/s, body rotation while aligning
+    position_gain: float = 2.0  # 1/s, P gain of the position loop
+    rotation_gain: float = 2.0  # 1/s, P gain of the orientation loop
+    position_tolerance: float = 0.004  # m, a free move has arrived
+    rotation_tolerance: float = 0.004  # rad
+    touch_force: float = 6.0  # N, a force pulse against the motion (paper: "force pulse")
+    first_touch_max: float = 1.2  # m, give up finding the door after this forward travel
+    backoff_lateral: float = 0.15  # m, O' is this far left of A (and as far back: Eq. 8)
+    backoff_up: float = 0.10  # m, O'' is this far above B (and as far back)
+    align_tool_clearance: float = 0.10  # m, tool tip to door plane after aligning
+    gap_backoff: float = 0.02  # m, back-off after touching the door: rod centre ~3 cm off the face
+    search_step: float = 0.20  # m, longest sideways move of one search cycle (tool workspace)
+    search_speed: float = 0.04  # m/s, sideways guarded move in the door-lever gap
+    search_range: float = 0.85  # m, sideways search limit from the aligned start in each direction
+    lever_backoff: float = 0.05  # m, FG': back from the neck contact, shorter than a lever
+    drop_max: float = 0.07  # m, downward search depth before "no handle here"
+    rod_radius: float = DEFAULT_GEOMETRY.tool_rod_radius  # m, the robot knows its tool
+    handle_neck_radius: float = 0.012  # m, assumed typical lever handle (Eq. 17 offsets)
+    handle_lever_radius: float = 0.011  # m, assumed typical lever handle
+    turn_speed: float = 0.02  # m/s along the arc of Eq. (18)
+    turn_max_angle: float = 1.0  # rad, give up turning beyond this (the stop is felt before)
+    end_stop_force: float = 42.0  # N, |(F_x, F_y)| that means the handle reached its end stop
+    press_depth: float = 0.006  # m, the arc target sits this far inside the lever (keeps contact)
+    push_distance: float = 0.10  # m, forward push with the handle held (bolt clears the strike)
+    blocked_force: float = 120.0  # N, F_z while pushing that means the door is blocked
+    release_height: float = 0.08  # m, h of Eq. (19): over the handle top
+    door_hold_speed: float = 0.012  # m/s, forward creep that keeps the tool on the door (Eq. 20)
+    walk_speed: float = 0.08  # m/s through the doorway
+    walk_margin: float = 0.45  # m, extra forward walk past Eq. (21)'s distance (unknown wall thickness)
+    phase_timeout: dict[str, float] = field(
+        default_factory=lambda: {
+            "locate_door": 90.0,
+            "align": 40.0,
+            "locate_handle": 160.0,
+            "open_door": 40.0,
+            "walk_through": 90.0,
+        }
+    )  # s of simulated time per phase
+
+
+class _Stop(Exception):
+    """Raised inside the script to end the task with a safe stop."""
+
+    def __init__(self, reason: str) -> None:
+        super().__init__(reason)
+        self.reason = reason
+
+
+class ExpertPolicy:
+    """The paper's state machine; one instance drives one environment.
+
+    ``act(obs)`` returns the next action.  ``phase``, ``estimates``, ``stop_requested``
+    and ``stop_reason`` expose its state.  ``predict`` follows Stable-Baselines3's
+    signature and is batched over vectorised environments (one internal
+    controller per environment index), so
+    ``stable_baselines3.common.evaluation.evaluate_policy(expert, env)`` works.
+    """
+
+    def __init__(
+        self,
+        params: ExpertParams | None = None,
+        *,
+        geometry: RobotGeometry = DEFAULT_GEOMETRY,
+        mass_damper: MassDamperParams | None = None,
+        step_dt: float = 0.02,
+    ) -> None:
+        self.params = params or ExpertParams()
+        self.geometry = geometry
+        self.mass_damper = mass_damper or MassDamperParams()
+        self.step_dt = step_dt
+        self._batch: list[ExpertPolicy] = []
+        self.reset()
+
+    # -- public API -------------------------------------------------------
+    def reset(self) -> None:
+        """Forget everything: a new episode starts with the next observation."""
+        self.phase = "locate_door"
+        self.phase_log: list[tuple[float, str]] = []
+        self.estimates: dict[str, Any] = {}
+        self.stop_requested = False
+        self.stop_reason: str | None = None
+        self.time = 0.0
+        self._phase_start = 0.0
+        self._script: Script | None = None
+        self._obs = np.zeros(sum(OBSERVATION_STRUCTURE.values()))
+        self._steps_since_landing = 0
+
+    def act(self, obs: FloatArray) -> FloatArray:
+        """The action for this observation (shape (6,), in [-1, 1])."""
+        self._obs = np.asarray(obs, dtype=np.float64)
+        self._steps_since_landing = self._steps_since_landing + 1 if self.all_feet_down else 0
+        if self._script is None:
+            self._script = self._run()
+            self._set_phase("locate_door")
+            action = next(self._script)
+        elif self.phase in ("done", "stopped"):
+            action = np.zeros(6)
+        else:
+            try:
+                action = self._script.send(self._obs)
+            except StopIteration:
+                action = np.zeros(6)
+        self.time += self.step_dt
+        return np.clip(action, -1.0, 1.0).astype(np.float32)
+
+    def predict(
+        self,
+        observation: FloatArray,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = True,
+    ) -> tuple[NDArray[np.float32], Any]:
+        """Stable-Baselines3 ``predict``: batched actions, one controller per env index."""
+        obs = np.asarray(observation, dtype=np.float64)
+        single = obs.ndim == 1
+        batch = obs[None] if single else obs
+        while len(self._batch) < len(batch):
+            self._batch.append(ExpertPolicy(self.params, geometry=self.geometry, mass_damper=self.mass_damper))
+        starts = np.ones(len(batch), dtype=bool) if episode_start is None else np.asarray(episode_start)
+        actions = np.empty((len(batch), 6), dtype=np.float32)
+        for i, ob in enumerate(batch):
+            if starts[i] and episode_start is not None:
+                self._batch[i].reset()
+            actions[i] = self._batch[i].act(ob)
+        return (actions[0] if single else actions), state
+
+    # -- observation helpers --------------------------------------------------
+    @property
+    def wrench(self) -> FloatArray:
+        """Observed wrench of the environment on the tool (RCS)."""
+        return self._obs[_SLICES["ft_wrench"]]
+
+    @property
+    def position(self) -> FloatArray:
+        """Estimated body position (odometry GCS)."""
+        return self._obs[_SLICES["body_position"]].copy()
+
+    @property
+    def rotation(self) -> FloatArray:
+        """Estimated body orientation ``^G_R R``."""
+        cols = self._obs[_SLICES["body_orientation"]]
+        x, y = cols[:3], cols[3:]
+        return np.stack([x, y, np.cross(x, y)], axis=1)
+
+    @property
+    def all_feet_down(self) -> bool:
+        """True while no tripod is in the air."""
+        return bool(self._obs[_SLICES["gait_phase"]][0] > 0.5)
+
+    def tool_tip(self) -> FloatArray:
+        """Tool end point Q in the odometry GCS (the robot knows its own tool)."""
+        return self.position + self.rotation @ self.geometry.tool_tip_rcs
+
+    # -- motion primitives (each yields actions) ---------------------------------
+    def _action(self, velocity: FloatArray, omega: FloatArray | None = None) -> FloatArray:
+        """Virtual wrench (normalised, RCS) that drives the body at ``velocity`` (GCS)."""
+        rot = self.rotation
+        md = self.mass_damper
+        action = np.zeros(6)
+        action[:3] = rot.T @ velocity / md.max_speed
+        if omega is not None:
+            action[3:] = rot.T @ omega / md.max_turn_rate
+        return action
+
+    def _check_timeout(self) -> None:
+        limit = self.params.phase_timeout.get(self.phase)
+        if limit is not None and self.time - self._phase_start > limit:
+            raise _Stop(f"{self.phase}_timeout")
+
+    def _servo(self, target: FloatArray, speed: float, target_rot: FloatArray | None = None) -> FloatArray:
+        p = self.params
+        error = target - self.position
+        velocity = p.position_gain * error
+        norm = np.linalg.norm(velocity)
+        if norm > speed:
+            velocity *= speed / norm
+        omega = None
+        if target_rot is not None:
+            rel = target_rot @ self.rotation.T
+            omega = p.rotation_gain * _rotation_vector(rel)
+            w = np.linalg.norm(omega)
+            if w > p.turn_rate:
+                omega *= p.turn_rate / w
+        return self._action(velocity, omega)
+
+    def _move_to(
+        self, target: FloatArray, *, speed: float | None = None, target_rot: FloatArray | None = None
+    ) -> Script:
+        """Free move to a body position (and orientation) in the GCS."""
+        p = self.params
+        speed = speed or p.travel_speed
+        while True:
+            pos_ok = np.linalg.norm(target - self.position) < p.position_tolerance
+            rot_ok = target_rot is None or np.linalg.norm(_rotation_vector(target_rot @ self.rotation.T)) < (
+                p.rotation_tolerance
+            )
+            if pos_ok and rot_ok:
+                return
+            self._check_timeout()
+            yield self._servo(target, speed, target_rot)
+
+    def _hold(self, steps: int, target: FloatArray | None = None) -> Script:
+        target = self.position if target is None else target
+        for _ in range(steps):
+            yield self._servo(target, self.params.travel_speed)
+
+    def _guarded(
+        self,
+        direction: FloatArray,
+        max_distance: float,
+        touched: Callable[[FloatArray], bool],
+        *,
+        speed: float | None = None,
+        bias: FloatArray | None = None,
+    ) -> Generator[FloatArray, FloatArray, FloatArray | None]:
+        """Move along ``direction`` (GCS unit vector) until ``touched(wrench)`` or ``max_distance``.
+
+        The body is held on the line through the start point (a P loop on the
+        perpendicular error).  Returns the body position at the touch, or None.
+        A pulse is believed when it lasts two steps while all six feet have stood for
+        at least four steps, or at once when it is 2.5 times the threshold.
+        """
+        p = self.params
+        speed = speed or p.touch_speed
+        start = self.position
+        direction = direction / np.linalg.norm(direction)
+        pulses = 0
+        while True:
+            # A pulse counts when it lasts two steps with all feet down for a while: a tripod
+            # landing jolts the tool by up to ~14 N, mostly along Y_R, for two or three steps.
+            pulses = pulses + 1 if touched(self.wrench) and self._steps_since_landing >= 4 else 0
+            if pulses >= 2 or touched(self.wrench * 0.4):
+                return self.position
+            travelled = float((self.position - start) @ direction)
+            if travelled >= max_distance:
+                return None
+            self._check_timeout()
+            offset = self.position - start
+            perpendicular = offset - (offset @ direction) * direction
+            velocity = speed * direction - p.position_gain * perpendicular
+            if bias is not None:
+                velocity = velocity + bias
+            yield self._action(velocity)
+
+    # -- the state machine -----------------------------------------------------
+    def _set_phase(self, phase: str) -> None:
+        self.phase = phase
+        self._phase_start = self.time
+        self.phase_log.append((round(self.time, 6), phase))
+
+    def _run(self) -> Script:
+        try:
+            yield from self._locate_door()
+            yield from self._align()
+            yield from self._locate_handle()
+            yield from self._open_door()
+            yield from self._walk_through()
+            self._set_phase("done")
+        except _Stop as stop:
+            self.stop_requested = True
+            self.stop_reason = stop.reason
+            self.estimates["failed_phase"] = self.phase
+            self._set_phase("stopped")
+        while True:
+            yield np.zeros(6)
+
+    def _locate_door(self) -> Script:
+        """Phase 1: three touches and the door frame (Eqs 8-14)."""
+        p = self.params
+        self.origin = self.position
+        self.rot_o = self.rotation
+        forward = self.rot_o @ np.array([0.0, 0.0, -1.0])
+        pulse_z: Callable[[FloatArray], bool] = lambda w: w[2] > p.touch_force  # noqa: E731
+        touches = []
+        for k in range(3):
+            hit = yield from self._guarded(forward, p.first_touch_max if k == 0 else 0.6, pulse_z)
+            if hit is None:
+                raise _Stop("door_not_found")
+            touches.append(hit)
+            if k == 0:  # A -> O': back and left, equal parts
+                target = hit + self.rot_o @ np.array([-p.backoff_lateral, 0.0, p.backoff_lateral])
+            elif k == 1:  # B -> O'': back and up, equal parts
+                target = hit + self.rot_o @ np.array([0.0, p.backoff_up, p.backoff_up])
+            else:
+                target = hit + self.rot_o @ np.array([0.0, 0.0, 0.05])
+            yield from self._move_to(target)
+        a, b, c = touches
+        normal = np.cross(a - b, c - b)  # Eq. (9)
+        n_rcs = self.rot_o.T @ normal  # Eq. (10)
+        if n_rcs[2] < 0.0:  # choose the normal pointing at the robot (equations.md section 4, item 2)
+            n_rcs = -n_rcs
+        n_rcs /= np.linalg.norm(n_rcs)
+        yaw = float(np.arctan2(n_rcs[0], n_rcs[2]))  # Eq. (12)
+        pitch = float(-np.arcsin(n_rcs[1]))  # Eq. (13)
+        door_rot = self.rot_o @ rot_y(yaw) @ rot_x(pitch)  # Eq. (14) without the printed inverse
+        self.door_normal = self.rot_o @ n_rcs
+        # A point of the door plane: tool tip at touch A, moved onto the rod's surface.
+        tip_a = a + self.rot_o @ self.geometry.tool_tip_rcs
+        self.door_point = tip_a - self.door_normal * p.rod_radius
+        self.door_rot = door_rot
+        self.estimates.update(
+            door_normal=self.door_normal.copy(),
+            door_yaw_deg=float(np.rad2deg(yaw)),
+            door_pitch_deg=float(np.rad2deg(pitch)),
+            touches=[t.copy() for t in touches],
+        )
+
+    def _plane_distance(self, point: FloatArray) -> float:
+        return float((point - self.door_point) @ self.door_normal)
+
+    def _align(self) -> Script:
+        """Phase 2 (Eq. 15): face the door, the legs following.
+
+        The paper returns to O and turns there; with a 45 deg door the tool would
+        then sweep through the door, so the body first backs off along the normal
+        to where the aligned tool tip will stand ``align_tool_clearance`` off the door.
+        """
+        self._set_phase("align")
+        p = self.params
+        tip_reach = float(-self.geometry.tool_tip_rcs[2])  # tool tip ahead of the body centre
+        along = self._plane_distance(self.origin)
+        base = self.origin + self.door_normal * (tip_reach + p.align_tool_clearance - along)
+        keep_height = base.copy()
+        keep_height[1] = self.origin[1]
+        if self._plane_distance(keep_height) > self._plane_distance(self.position):
+            yield from self._move_to(keep_height)
+        yield from self._move_to(keep_height, target_rot=self.door_rot)
+        self.aligned_start = self.position
+
+    def _locate_handle(self) -> Script:
+        """Phase 3 (Eqs 16-17): cycles right, then left, until the handle is felt."""
+        self._set_phase("locate_handle")
+        p = self.params
+        rot = self.door_rot
+        right = rot @ np.array([1.0, 0.0, 0.0])
+        up = rot @ np.array([0.0, 1.0, 0.0])
+        forward = -self.door_normal
+        for side in (1.0, -1.0):
+            # Back to the aligned start at the start of each direction.
+            yield from self._move_to(self.aligned_start)
+            travelled = 0.0
+            while travelled < p.search_range:
+                # 4a: touch the door, back off into the gap between door and lever.
+                depth = self._plane_distance(self.tool_tip()) + 0.05
+                hit = yield from self._guarded(forward, depth, lambda w: w[2] > p.touch_force)
+                if hit is None:
+                    raise _Stop("door_lost")
+                e_prime = hit
+                gap_pos = hit - forward * p.gap_backoff
+                yield from self._move_to(gap_pos)
+                # 4b: sideways up to one search step; a pulse on X_R is the lever's neck.
+                step = min(p.search_step, p.search_range - travelled)
+                neck = yield from self._guarded(
+                    side * right, step, lambda w, s=side: -s * w[0] > p.touch_force, speed=p.search_speed
+                )
+                if neck is None:
+                    travelled += step
+                    continue
+                # 4c/4d: back by less than a lever length, then down onto the lever.
+                f_pos = neck
+                yield from self._move_to(f_pos - side * right * p.lever_backoff)
+                g_prime = self.position
+                lever = yield from self._guarded(-up, p.drop_max, lambda w: w[1] > p.touch_force)
+                if lever is None:
+                    yield from self._move_to(g_prime)
+                    travelled += float((f_pos - self.aligned_start) @ (side * right))
+                    break  # "the handle is not in this direction"
+                self._handle_found(side, e_prime, f_pos, lever, right, up)
+                return
+        raise _Stop("handle_not_found")
+
+    def _handle_found(
+        self,
+        side: float,
+        e_prime: FloatArray,
+        f_pos: FloatArray,
+        g_pos: FloatArray,
+        right: FloatArray,
+        up: FloatArray,
+    ) -> None:
+        """Eq. (17) with the rod, neck and lever radii (equations.md section 4, item 6)."""
+        p = self.params
+        rot = self.door_rot
+        tip_f = f_pos + rot @ self.geometry.tool_tip_rcs
+        tip_g = g_pos + rot @ self.geometry.tool_tip_rcs
+        tip_e = e_prime + rot @ self.geometry.tool_tip_rcs
+        lateral = float(tip_f @ right) + side * (p.rod_radius + p.handle_neck_radius)
+        rod_axis_height = float(tip_g @ up) + self.geometry.tool_drop
+        height = rod_axis_height - p.rod_radius - p.handle_lever_radius
+        plane = tip_e - self.door_normal * p.rod_radius
+        origin = plane + right * (lateral - float(plane @ right)) + up * (height - float(plane @ up))
+        self.handle_side = side
+        self.handle_origin = origin
+        self.lever_contact = tip_g
+        self.estimates.update(handle_origin=origin.copy(), handle_side="right" if side > 0 else "left")
+
+    def _open_door(self) -> Script:
+        """Phase 4 (Eq. 18): turn the handle down to its stop, then push the door."""
+        self._set_phase("open_door")
+        p = self.params
+        rot = self.door_rot
+        right = rot @ np.array([1.0, 0.0, 0.0])
+        up = rot @ np.array([0.0, 1.0, 0.0])
+        forward = -self.door_normal
+        side = self.handle_side
+        # The horizontal rod's axis touches the lever top at radius r from the handle axis.
+        axis_point = self.handle_origin + self.door_normal * float(
+            (self.lever_contact - self.handle_origin) @ self.door_normal
+        )
+        rod_axis = self.lever_contact + up * self.geometry.tool_drop
+        radial = rod_axis - axis_point
+        radius = float(np.linalg.norm(radial))
+        psi0 = float(np.arctan2(radial @ up, -side * (radial @ right)))
+        psi = psi0
+        tip_offset = rod_axis - self.position  # body -> rod axis at the contact (fixed while turning)
+        while True:
+            self._check_timeout()
+            # The lever's reaction tilts with it: judge the end stop on the in-plane force.
+            if np.hypot(self.wrench[0], self.wrench[1]) > p.end_stop_force:
+                break
+            if psi - psi0 > p.turn_max_angle:
+                raise _Stop("handle_end_not_felt")
+            # The arc of Eq. (18): the contact point circles the handle axis, going down.
+            target_rod = axis_point + (radius - p.press_depth) * (
+                -side * np.cos(psi) * right + np.sin(psi) * up
+            )
+            target_body = target_rod - tip_offset
+            reached = np.linalg.norm(target_body - self.position) < 0.004
+            if reached:
+                psi -= p.turn_speed * self.step_dt / max(radius, 1e-3)
+            yield self._servo(target_body, p.travel_speed)
+        self.estimates["handle_turn_deg"] = float(np.rad2deg(psi0 - psi))
+        # Push the door with the handle held down (the rod keeps pressing the lever).
+        start = self.position
+        press = start - up * p.press_depth
+        stalled_steps = 0
+        while float((self.position - start) @ forward) < p.push_distance:
+            self._check_timeout()
+            if self.wrench[2] > p.blocked_force:
+                stalled_steps += 1
+                if stalled_steps >= 3:  # three steps in a row: not a transient
+                    raise _Stop("door_blocked")
+            else:
+                stalled_steps = 0
+            offset = self.position - press
+            perpendicular = offset - (offset @ forward) * forward
+            yield self._action(p.touch_speed * forward - p.position_gain * perpendicular)
+        self.push_end = self.position
+
+    def _walk_through(self) -> Script:
+        """Phase 5 (Eqs 19-21): release the handle, line up with the door, walk through."""
+        self._set_phase("walk_through")
+        p = self.params
+        rot = self.door_rot
+        right = rot @ np.array([1.0, 0.0, 0.0])
+        up = rot @ np.array([0.0, 1.0, 0.0])
+        forward = -self.door_normal
+        side = self.handle_side
+        hold = forward * p.door_hold_speed
+        # Eq. (19): up over the handle, keeping the tool pressed on the door.
+        target = self.position + up * p.release_height
+        yield from self._creep_to(target, hold)
+        # Eq. (20): sideways until the robot's handle-side edge lines up with the handle.
+        width = self.geometry.robot_width
+        lateral_target = float(self.handle_origin @ right) - side * width / 2.0
+        target = self.position + right * (lateral_target - float(self.position @ right))
+        yield from self._creep_to(target, hold)
+        # Back down to the walking height, then Eq. (21): forward by foot-to-door + l_R (+ margin).
+        target = self.position - up * p.release_height
+        yield from self._creep_to(target, hold)
+        rear_foot = self.position + self.rotation @ self.geometry.home_feet_rcs[3]  # foot 4
+        distance = self._plane_distance(rear_foot) + self.geometry.robot_length + p.walk_margin
+        start = self.position
+        while float((self.position - start) @ forward) < distance:
+            self._check_timeout()
+            offset = self.position - start
+            lateral = offset - (offset @ forward) * forward
+            yield self._action(p.walk_speed * forward - p.position_gain * lateral)
+        yield from self._hold(10)
+
+    def _creep_to(self, target: FloatArray, hold: FloatArray) -> Script:
+        """Free move in the door plane while creeping forward to keep the tool on the door."""
+        p = self.params
+        forward = -self.door_normal
+        while True:
+            error = target - self.position
+            error_in_plane = error - (error @ forward) * forward
+            if np.linalg.norm(error_in_plane) < p.position_tolerance * 2:
+                return
+            self._check_timeout()
+            velocity = p.position_gain * error_in_plane
+            speed = np.linalg.norm(velocity)
+            if speed > p.travel_speed:
+                velocity *= p.travel_speed / speed
+            yield self._action(velocity + hold)
+
+
+def _rotation_vector(rot: FloatArray) -> FloatArray:
+    """Axis times angle of a rotation matrix."""
+    cos = np.clip((np.trace(rot) - 1.0) / 2.0, -1.0, 1.0)
+    angle = float(np.arccos(cos))
+    if angle < 1e-9:
+        return np.zeros(3)
+    axis = np.array([rot[2, 1] - rot[1, 2], rot[0, 2] - rot[2, 0], rot[1, 0] - rot[0, 1]])
+    return axis / (2.0 * np.sin(angle)) * angle
+
+
+__all__ = ["PHASES", "ExpertParams", "ExpertPolicy", "rotation_vectors_to_matrices"]
