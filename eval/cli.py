@@ -27,7 +27,9 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser (``eval`` and ``train`` subcommands)."""
     from hexdoor_env.scenario import SUITES
 
-    parser = argparse.ArgumentParser(prog="hexdoor", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="hexdoor", description="hexdoor: evaluate (eval) or train (train) door-opening policies."
+    )
     sub = parser.add_subparsers(dest="command", required=True)
     ev = sub.add_parser(
         "eval",
@@ -49,7 +51,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--workers", type=int, default=_default_workers(), help="worker processes (default: CPU count, <= 8)"
     )
     ev.add_argument("--out", required=True, help="output directory")
-    ev.add_argument("--video", action="store_true", help="write DIR/episode_<seed>.mp4 of the first episode")
+    ev.add_argument(
+        "--video",
+        action="store_true",
+        help="write DIR/episode_<seed>.mp4 of the first episode (25 fps; software GL renders "
+        "~0.3-0.4 s per frame, so a full 150 s episode takes ~20-25 min)",
+    )
     ev.add_argument(
         "--max-steps",
         type=int,
@@ -87,18 +94,22 @@ def _eval(args: argparse.Namespace) -> int:
         if getattr(args, name) < 1:
             print(f"hexdoor eval: --{name.replace('_', '-')} must be >= 1", file=sys.stderr)
             return 2
-    results = evaluate(
-        args.policy,
-        args.suite,
-        args.episodes,
-        args.seed,
-        args.workers,
-        args.out,
-        video=args.video,
-        progress=not args.no_progress,
-        max_steps=args.max_steps,
-        figures=not args.no_figures,
-    )
+    try:
+        results = evaluate(
+            args.policy,
+            args.suite,
+            args.episodes,
+            args.seed,
+            args.workers,
+            args.out,
+            video=args.video,
+            progress=not args.no_progress,
+            max_steps=args.max_steps,
+            figures=not args.no_figures,
+        )
+    except (ValueError, ImportError, FileNotFoundError) as exc:  # a bad spec: no episode was run
+        print(f"hexdoor eval: {exc}", file=sys.stderr)
+        return 2
     n = results["episodes"]
     lo, hi = results["success_ci95"]
     clo, chi = results["correct_outcome_ci95"]

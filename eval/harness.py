@@ -223,6 +223,51 @@ class SB3PolicyAdapter:
         return self.model.predict(obs, state=state, episode_start=episode_start, deterministic=deterministic)
 
 
+def resolve_policy(spec: str) -> Callable[[], Policy]:
+    """Check a policy spec and return a factory of fresh policies for it (see :func:`load_policy`).
+
+    Cheap and free of side effects: it imports the named module (not torch) and finds a
+    saved model's file, but builds no policy, so :func:`evaluate` can reject a bad spec
+    before it starts any episode.
+
+    Raises:
+        ValueError: an unknown spec or a directory without a model.
+        FileNotFoundError: a ``.zip`` path that does not exist.
+        ImportError: the expert (or the named module) cannot be imported.
+    """
+    if spec == "expert":
+        # Imported by name: the expert is optional here and mypy need not follow it.
+        try:
+            expert = importlib.import_module("policies.expert")
+        except ImportError as exc:
+            raise ImportError(f"cannot import the expert (policies.expert.ExpertPolicy): {exc}") from exc
+        return lambda: _checked(expert.ExpertPolicy(), spec)
+    if spec == "scripted":
+        from policies.scripted import ScriptedPolicy
+
+        return lambda: _checked(ScriptedPolicy(), spec)
+    path = Path(spec)
+    if spec.endswith(".zip") or path.exists():
+        if path.is_dir():
+            candidates = [path / "best_model.zip", path / "model.zip", *sorted(path.glob("*.zip"))]
+            found = next((c for c in candidates if c.is_file()), None)
+            if found is None:
+                raise ValueError(f"no SB3 model (.zip) in the directory {path}")
+            path = found
+        if not path.is_file():
+            raise FileNotFoundError(f"no saved model at {path}")
+        return lambda: _checked(SB3PolicyAdapter(path), spec)
+    if ":" in spec:
+        module_name, _, attr = spec.partition(":")
+        factory = getattr(importlib.import_module(module_name), attr, None)
+        if factory is None or not callable(factory):
+            raise ValueError(f"{spec!r}: {module_name} has no callable {attr!r}")
+        return lambda: _checked(factory(), spec)
+    raise ValueError(
+        f"unknown policy {spec!r}: use 'expert', 'scripted', a saved SB3 model (.zip) or 'module:Class'"
+    )
+
+
 def load_policy(spec: str) -> Policy:
     """A fresh policy from a spec.
 
@@ -236,37 +281,10 @@ def load_policy(spec: str) -> Policy:
 
     Raises:
         ValueError: an unknown spec, or an object without the policy interface.
+        FileNotFoundError: a ``.zip`` path that does not exist.
         ImportError: the expert (or the named module) cannot be imported.
     """
-    if spec == "expert":
-        # Imported by name: the expert is optional here and mypy need not follow it.
-        try:
-            expert = importlib.import_module("policies.expert")
-        except ImportError as exc:
-            raise ImportError(f"cannot import the expert (policies.expert.ExpertPolicy): {exc}") from exc
-        return _checked(expert.ExpertPolicy(), spec)
-    if spec == "scripted":
-        from policies.scripted import ScriptedPolicy
-
-        return _checked(ScriptedPolicy(), spec)
-    path = Path(spec)
-    if spec.endswith(".zip") or path.exists():
-        if path.is_dir():
-            candidates = [path / "best_model.zip", path / "model.zip", *sorted(path.glob("*.zip"))]
-            found = next((c for c in candidates if c.is_file()), None)
-            if found is None:
-                raise ValueError(f"no SB3 model (.zip) in the directory {path}")
-            path = found
-        return _checked(SB3PolicyAdapter(path), spec)
-    if ":" in spec:
-        module_name, _, attr = spec.partition(":")
-        factory = getattr(importlib.import_module(module_name), attr, None)
-        if factory is None or not callable(factory):
-            raise ValueError(f"{spec!r}: {module_name} has no callable {attr!r}")
-        return _checked(factory(), spec)
-    raise ValueError(
-        f"unknown policy {spec!r}: use 'expert', 'scripted', a saved SB3 model (.zip) or 'module:Class'"
-    )
+    return resolve_policy(spec)()
 
 
 def _checked(policy: Any, spec: str) -> Policy:
@@ -783,6 +801,11 @@ def evaluate(
         ``sim_time_s`` / ``wall_time_s {median, ...}``, ``realtime_factor``),
         ``total_wall_time_s``, ``throughput_sim_s_per_wall_s``, ``paper_setting``,
         ``suite_setting``, ``files`` and ``records`` (one per episode, no trace).
+
+    Raises:
+        ValueError: bad counts, an unknown suite or policy spec (before any episode runs).
+        ImportError: the policy's module cannot be imported.
+        FileNotFoundError: a saved model that does not exist.
     """
     from tqdm import tqdm
 
@@ -794,6 +817,7 @@ def evaluate(
         raise ValueError(f"workers={workers} must be >= 1")
     if suite not in SUITES:
         raise ValueError(f"unknown suite {suite!r}; known: {sorted(SUITES)}")
+    resolve_policy(policy_spec)  # a bad spec fails here, not once per episode
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     video_name = f"episode_{seed}.mp4"

@@ -7,6 +7,9 @@ environment step):
    seconds ahead from the commanded velocity.  If any foot would then be more
    than ``step_trigger`` (horizontally, in the body frame) from its nominal
    home position under the body, the tripod holding the worst foot lifts.
+   When the commanded body is at rest (below ``rest_speed``) the threshold is
+   ``recentre_threshold`` instead: the legs follow the body and re-centre (the
+   paper's "legs follow" box in Fig. 4).
 2. Right after a tripod lands, the other tripod steps if any of its feet is
    more than ``follow_threshold`` off nominal, completing the 3-3 cycle.
 3. A lifted foot moves along a smooth arc (``swing_height`` high) to the spot
@@ -50,13 +53,16 @@ _HORIZONTAL = np.array([0, 2])  # RCS X (right) and Z (back)
 class GaitParams:
     """Thresholds and timing of the 3-3 gait (SI units)."""
 
-    step_trigger: float = 0.06  # m, predicted foot offset from nominal that starts a step
+    step_trigger: float = 0.08  # m, predicted foot offset from nominal that starts a step
     follow_threshold: float = 0.015  # m, the other tripod follows if off by more than this
     lookahead: float = 0.4  # s, prediction horizon for the trigger
     swing_duration: float = 0.5  # s, of which 0.1 s unloading and 0.1 s loading
     swing_height: float = 0.05  # m, foot clearance at mid-swing
     placement_lead: float = 0.4  # s, feet land where they are nominal this long after landing
     max_placement: float = 0.09  # m, largest landing offset from the nominal foot position
+    recentre_threshold: float = 0.02  # m, a body at rest re-centres feet further off than this
+    rest_speed: float = 0.002  # m/s, commanded speed below which the body counts as at rest
+    rest_turn_rate: float = 0.005  # rad/s
 
     def __post_init__(self) -> None:
         for name in ("step_trigger", "lookahead", "swing_duration", "swing_height", "max_placement"):
@@ -158,6 +164,12 @@ class TripodGait:
                 self._start_swing(pose, velocity, other)
                 return
         predicted = self.offsets(predict_pose(pose, velocity, p.lookahead))
+        at_rest = np.linalg.norm(velocity[:3]) < p.rest_speed and np.linalg.norm(velocity[3:]) < p.rest_turn_rate
+        if at_rest and np.max(predicted) > p.recentre_threshold:
+            # "Legs follow" (paper Fig. 4): a body at rest brings its feet back under it.
+            worst = [float(np.max(predicted[idx])) for idx in TRIPOD_INDICES]
+            self._start_swing(pose, velocity, 0 if worst[0] >= worst[1] else 1)
+            return
         if np.max(predicted) <= p.step_trigger:
             return
         worst = [float(np.max(predicted[idx])) for idx in TRIPOD_INDICES]

@@ -247,7 +247,7 @@ class _SceneWriter:
               solref="0.004 1" rgba="0.85 0.45 0.1 1"/>
         <!-- The tool's rods carry a thin compliant sleeve (about 1e5 N/m): a bare steel rod on a
              100 kg position-controlled body would hit the door with kN impulses at 3 cm/s. -->
-        <default class="tool"><geom type="capsule" priority="1" solref="0.02 1" solimp="0.5 0.95 0.005"
+        <default class="tool"><geom type="capsule" priority="1" solref="0.02 1" solimp="0.3 0.9 0.02"
               rgba="0.8 0.8 0.85 1"/></default>
       </default>
     </default>

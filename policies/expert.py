@@ -64,6 +64,7 @@ class ExpertParams:
 
     travel_speed: float = 0.08  # m/s, free moves
     touch_speed: float = 0.02  # m/s, guarded moves towards a contact
+    first_touch_speed: float = 0.03  # m/s, the first touch, where the door distance is unknown
     turn_rate: float = 0.20  # rad/s, body rotation while aligning
     position_gain: float = 2.0  # 1/s, P gain of the position loop
     rotation_gain: float = 2.0  # 1/s, P gain of the orientation loop
@@ -87,11 +88,13 @@ class ExpertParams:
     turn_max_angle: float = 1.0  # rad, give up turning beyond this (the stop is felt before)
     end_stop_force: float = 42.0  # N, |(F_x, F_y)| that means the handle reached its end stop
     press_depth: float = 0.006  # m, the arc target sits this far inside the lever (keeps contact)
-    push_distance: float = 0.10  # m, forward push with the handle held (bolt clears the strike)
+    push_distance: float = 0.045  # m, forward push with the handle held (the bolt clears the strike after ~4 cm)
     blocked_force: float = 120.0  # N, F_z while pushing that means the door is blocked
     release_height: float = 0.08  # m, h of Eq. (19): over the handle top
     door_hold_speed: float = 0.012  # m/s, forward creep that keeps the tool on the door (Eq. 20)
-    walk_speed: float = 0.08  # m/s through the doorway
+    door_side_speed: float = 0.04  # m/s, moves along the door with the tool on it (Eqs 19-20)
+    walk_speed: float = 0.06  # m/s through the doorway
+    walk_tool_clearance: float = 0.03  # m, tool tip above the lever top while walking through
     walk_margin: float = 0.45  # m, extra forward walk past Eq. (21)'s distance (unknown wall thickness)
     phase_timeout: dict[str, float] = field(
         default_factory=lambda: {
@@ -278,11 +281,13 @@ class ExpertPolicy:
         *,
         speed: float | None = None,
         bias: FloatArray | None = None,
+        fast_for: float = 0.0,
     ) -> Generator[FloatArray, FloatArray, FloatArray | None]:
         """Move along ``direction`` (GCS unit vector) until ``touched(wrench)`` or ``max_distance``.
 
         The body is held on the line through the start point (a P loop on the
-        perpendicular error).  Returns the body position at the touch, or None.
+        perpendicular error).  The first ``fast_for`` metres, where no contact is
+        expected, go at ``travel_speed``.  Returns the body position at the touch, or None.
         A pulse is believed when it lasts two steps while all six feet have stood for
         at least four steps, or at once when it is 2.5 times the threshold.
         """
@@ -303,10 +308,22 @@ class ExpertPolicy:
             self._check_timeout()
             offset = self.position - start
             perpendicular = offset - (offset @ direction) * direction
-            velocity = speed * direction - p.position_gain * perpendicular
+            along = speed if travelled >= fast_for else min(p.travel_speed, max(speed, 2.0 * (fast_for - travelled)))
+            velocity = along * direction - p.position_gain * perpendicular
             if bias is not None:
                 velocity = velocity + bias
             yield self._action(velocity)
+
+    def _legs_follow(self, max_steps: int = 150) -> Script:
+        """Stand still until the gait has re-centred the feet under the body (Fig. 4's "legs follow")."""
+        target = self.position
+        settled = 0
+        for _ in range(max_steps):
+            offsets = self._obs[_SLICES["foot_offsets"]]
+            settled = settled + 1 if self.all_feet_down and np.max(offsets) < 0.025 else 0
+            if settled >= 5:
+                return
+            yield self._servo(target, self.params.travel_speed)
 
     # -- the state machine -----------------------------------------------------
     def _set_phase(self, phase: str) -> None:
@@ -339,7 +356,13 @@ class ExpertPolicy:
         pulse_z: Callable[[FloatArray], bool] = lambda w: w[2] > p.touch_force  # noqa: E731
         touches = []
         for k in range(3):
-            hit = yield from self._guarded(forward, p.first_touch_max if k == 0 else 0.6, pulse_z)
+            # Touch A at a moderate speed (the door distance is unknown); from O'' the door is
+            # backoff_up further than at B whatever its yaw, so most of that move goes fast.
+            fast = max(0.0, p.backoff_up - 0.03) if k == 2 else 0.0
+            speed = p.first_touch_speed if k == 0 else p.touch_speed
+            hit = yield from self._guarded(
+                forward, p.first_touch_max if k == 0 else 0.6, pulse_z, speed=speed, fast_for=fast
+            )
             if hit is None:
                 raise _Stop("door_not_found")
             touches.append(hit)
@@ -407,8 +430,10 @@ class ExpertPolicy:
             travelled = 0.0
             while travelled < p.search_range:
                 # 4a: touch the door, back off into the gap between door and lever.
-                depth = self._plane_distance(self.tool_tip()) + 0.05
-                hit = yield from self._guarded(forward, depth, lambda w: w[2] > p.touch_force)
+                gap = self._plane_distance(self.tool_tip()) - p.rod_radius
+                hit = yield from self._guarded(
+                    forward, gap + 0.05, lambda w: w[2] > p.touch_force, fast_for=max(0.0, gap - 0.02)
+                )
                 if hit is None:
                     raise _Stop("door_lost")
                 e_prime = hit
@@ -425,6 +450,7 @@ class ExpertPolicy:
                 # 4c/4d: back by less than a lever length, then down onto the lever.
                 f_pos = neck
                 yield from self._move_to(f_pos - side * right * p.lever_backoff)
+                yield from self._legs_follow()  # the feet re-centre before the handle work
                 g_prime = self.position
                 lever = yield from self._guarded(-up, p.drop_max, lambda w: w[1] > p.touch_force)
                 if lever is None:
@@ -531,17 +557,23 @@ class ExpertPolicy:
         lateral_target = float(self.handle_origin @ right) - side * width / 2.0
         target = self.position + right * (lateral_target - float(self.position @ right))
         yield from self._creep_to(target, hold)
-        # Back down to the walking height, then Eq. (21): forward by foot-to-door + l_R (+ margin).
-        target = self.position - up * p.release_height
-        yield from self._creep_to(target, hold)
+        # Eq. (21): forward by foot-to-door + l_R (+ margin), back to the home height on the way.
         rear_foot = self.position + self.rotation @ self.geometry.home_feet_rcs[3]  # foot 4
         distance = self._plane_distance(rear_foot) + self.geometry.robot_length + p.walk_margin
         start = self.position
+        # Walk with the vertical rod's tip above the lever, so the tool sliding along the opening
+        # leaf cannot catch the handle near the free edge.
+        tip_above_body = float(self.rotation @ self.geometry.tool_tip_rcs @ up)
+        lever_top = float(self.handle_origin @ up) + p.handle_lever_radius
+        home_height = lever_top + p.rod_radius + p.walk_tool_clearance - tip_above_body
         while float((self.position - start) @ forward) < distance:
             self._check_timeout()
             offset = self.position - start
             lateral = offset - (offset @ forward) * forward
-            yield self._action(p.walk_speed * forward - p.position_gain * lateral)
+            lateral = lateral - (lateral @ up) * up  # keep the line sideways...
+            height_error = home_height - float(self.position @ up)  # ...and rise over the handle
+            velocity = p.walk_speed * forward - p.position_gain * lateral + p.position_gain * height_error * up
+            yield self._action(velocity)
         yield from self._hold(10)
 
     def _creep_to(self, target: FloatArray, hold: FloatArray) -> Script:
@@ -556,8 +588,8 @@ class ExpertPolicy:
             self._check_timeout()
             velocity = p.position_gain * error_in_plane
             speed = np.linalg.norm(velocity)
-            if speed > p.travel_speed:
-                velocity *= p.travel_speed / speed
+            if speed > p.door_side_speed:
+                velocity *= p.door_side_speed / speed
             yield self._action(velocity + hold)
 
 

@@ -196,6 +196,23 @@ def test_scripted_policy_interface_and_batched_predict() -> None:
     assert policy.phase == "approach" and not policy.stop_requested
 
 
+def test_a_bad_policy_spec_fails_before_any_episode(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = [
+        "eval",
+        "--policy",
+        str(tmp_path / "missing.zip"),
+        "--episodes",
+        "3",
+        "--out",
+        str(tmp_path / "o"),
+    ]
+    assert cli.main([*argv, "--no-progress"]) == 2
+    assert "missing.zip" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
 def test_load_policy_specs() -> None:
     assert isinstance(load_policy("tests.test_harness:FastScriptedPolicy"), FastScriptedPolicy)
     with pytest.raises(ValueError, match="unknown policy"):
