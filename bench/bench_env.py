@@ -25,7 +25,8 @@ Run ``python -m bench.bench_env [--json PATH] [--seconds S]``.  In one process, 
    Gymnasium wrappers;
 4. **vector envs**: Stable-Baselines3 ``DummyVecEnv`` with one env against ``SubprocVecEnv`` with two
    worker processes (on every core the process may use, not pinned), random actions, env steps/s each
-   and the speed-up.
+   and the speed-up, repeats interleaved.  Two workers can only run in parallel on two idle cores: on a
+   machine shared with other work the speed-up measures the load as much as the env.
 
 The repeats of the single-core cases are interleaved, so that a slow phase of the machine hits every case
 alike; medians are reported.  Machines vary: the CPU speed of these shared machines changes by up to
@@ -289,6 +290,18 @@ def profile_run(case: EnvCase, steps: int) -> dict[str, Any]:
     }
 
 
+def _summarise_vec(runs: Sequence[dict[str, float]]) -> dict[str, Any]:
+    sps = [r["env_steps_per_s"] for r in runs]
+    return {
+        "n_envs": int(runs[0]["n_envs"]),
+        "vec_steps": int(runs[0]["vec_steps"]),
+        "env_steps_per_s": float(statistics.median(sps)),
+        "env_steps_per_s_best": max(sps),
+        "env_steps_per_s_runs": sps,
+        "episodes_ended": int(sum(r["episodes_ended"] for r in runs)),
+    }
+
+
 def _load_average() -> float | None:
     return os.getloadavg()[0] if hasattr(os, "getloadavg") else None
 
@@ -400,9 +413,13 @@ def print_report(result: dict[str, Any]) -> None:
         f"\nSB3 vector envs, random actions ({vec['cores']} cores available, {vec['vec_seconds']:g} s "
         f"simulated per env):"
     )
-    print(f"  DummyVecEnv   x1: {vec['dummy_1']['env_steps_per_s']:7.1f} env steps/s")
-    print(f"  SubprocVecEnv x2: {vec['subproc_2']['env_steps_per_s']:7.1f} env steps/s")
-    print(f"  speed-up: {vec['speedup']:.2f}x")
+    for name, label in (("dummy_1", "DummyVecEnv   x1"), ("subproc_2", "SubprocVecEnv x2")):
+        v = vec[name]
+        print(
+            f"  {label}: {v['env_steps_per_s']:7.1f} env steps/s median, "
+            f"{v['env_steps_per_s_best']:7.1f} best of {len(v['env_steps_per_s_runs'])}"
+        )
+    print(f"  speed-up: {vec['speedup']:.2f}x median, {vec['speedup_best']:.2f}x best-of")
 
 
 def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
@@ -460,8 +477,11 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     if cores and hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, set(cores))
     vec_steps = max(1, round(args.vec_seconds / (frame_skip * dt)))
-    dummy = vec_run(1, False, vec_steps)
-    subproc = vec_run(2, True, vec_steps)
+    vec_runs: dict[str, list[dict[str, float]]] = {"dummy_1": [], "subproc_2": []}
+    for _ in range(args.repeats):  # interleaved, like the single-core cases
+        vec_runs["dummy_1"].append(vec_run(1, False, vec_steps))
+        vec_runs["subproc_2"].append(vec_run(2, True, vec_steps))
+    vec = {name: _summarise_vec(runs) for name, runs in vec_runs.items()}
 
     result: dict[str, Any] = {
         "note": "absolute steps/s vary ~1.7x between runs on these machines; compare ratios within one run",
@@ -488,9 +508,10 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         "vec": {
             "cores": len(cores) or os.cpu_count(),
             "vec_seconds": args.vec_seconds,
-            "dummy_1": dummy,
-            "subproc_2": subproc,
-            "speedup": subproc["env_steps_per_s"] / dummy["env_steps_per_s"],
+            **vec,
+            "speedup": vec["subproc_2"]["env_steps_per_s"] / vec["dummy_1"]["env_steps_per_s"],
+            # best-of: less sensitive to other processes taking a core during one repeat
+            "speedup_best": vec["subproc_2"]["env_steps_per_s_best"] / vec["dummy_1"]["env_steps_per_s_best"],
         },
     }
     print_report(result)

@@ -73,6 +73,8 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
             name: prof["parts"]["mj_step"]["fraction_of_step"] for name, prof in env["profile"].items()
         },
         "subproc_2_over_dummy_1": env["vec"]["speedup"],
+        "subproc_2_over_dummy_1_best": env["vec"]["speedup_best"],
+        "load_average_1min": env["machine"]["load_average_1min"],
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     print(f"\nwrote {out / 'bench_scene.json'}, {out / 'bench_env.json'}, {out / 'summary.json'}")

@@ -54,14 +54,14 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument(
         "--video",
         action="store_true",
-        help="write DIR/episode_<seed>.mp4 of the first episode (25 fps; software GL renders "
-        "~0.3-0.4 s per frame, so a full 150 s episode takes ~20-25 min)",
+        help="write DIR/episode_<seed>.mp4 of the first episode (a 5x time-lapse at 25 fps, "
+        "480x360 without shadows: about 1-2 minutes of rendering for a full expert episode)",
     )
     ev.add_argument(
         "--max-steps",
         type=int,
-        default=7500,
-        help="max steps per episode, 20 ms each (default: 7500 = 150 s)",
+        default=12500,
+        help="max steps per episode, 20 ms each (default: 12500 = 250 s, as registered)",
     )
     ev.add_argument("--no-progress", action="store_true", help="no progress bar")
     ev.add_argument("--no-figures", action="store_true", help="skip the PNG figures")

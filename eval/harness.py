@@ -63,8 +63,11 @@ TERMINAL_PHASES = frozenset({"done", "stopped"})
 TIMEOUT = "timeout"
 #: Outcome of an episode whose code raised.
 CRASH = "crash"
-#: Rendered frame period in env steps: every 2nd 20 ms step = 25 fps.
-VIDEO_STEP_STRIDE = 2
+#: Rendered frame period in env steps: every 10th 20 ms step, played at 25 fps (a 5x time-lapse:
+#: software rendering costs ~0.1 s a frame, and an expert episode lasts 2-3 minutes).
+VIDEO_STEP_STRIDE = 10
+VIDEO_FPS = 25.0
+VIDEO_SIZE = (480, 360)
 #: Two-sided 95 % normal quantile.
 Z95 = 1.959963984540054
 #: Representative feet of the paper's plots (legs 2 and 5, 1-based).
@@ -497,7 +500,7 @@ def run_episode(
     *,
     record: bool = False,
     video_path: str | None = None,
-    max_steps: int = 7500,
+    max_steps: int = 12500,
     env_kwargs: Mapping[str, Any] | None = None,
     policy_factory: Callable[[], Any] | None = None,
 ) -> dict[str, Any]:
@@ -571,6 +574,9 @@ def run_episode(
         kwargs = dict(env_kwargs or {})
         if video_path is not None:
             kwargs["render_mode"] = "rgb_array"
+            kwargs.setdefault("width", VIDEO_SIZE[0])
+            kwargs.setdefault("height", VIDEO_SIZE[1])
+            kwargs.setdefault("shadows", False)
         env = gym.make(
             "HexDoor-v0", scenario_distribution=SUITES[suite], max_episode_steps=max_steps, **kwargs
         )
@@ -586,8 +592,7 @@ def run_episode(
             "handle_origin_start": truth["handle_origin_start"],
         }
         if video_path is not None:
-            fps = float(base.metadata.get("render_fps", 50)) / VIDEO_STEP_STRIDE
-            video = _VideoWriter(video_path, fps=fps)
+            video = _VideoWriter(video_path, fps=VIDEO_FPS)
             video.add(env.render())
         door_max = float(info["door_angle"])
         declared = False
@@ -765,7 +770,7 @@ def evaluate(
     video: bool = False,
     progress: bool = True,
     *,
-    max_steps: int = 7500,
+    max_steps: int = 12500,
     env_kwargs: Mapping[str, Any] | None = None,
     figures: bool = True,
 ) -> dict[str, Any]:

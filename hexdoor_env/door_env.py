@@ -127,7 +127,7 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
     gap over 5 mm); ``blocked`` (the policy declared the door blocked with
     :meth:`declare_blocked`).  ``info["correct_outcome"]`` is true for success on an
     openable door and for ``blocked`` on a locked one.  Truncation comes from
-    ``max_episode_steps`` in ``register()`` (7500 steps = 150 s).
+    ``max_episode_steps`` in ``register()`` (12500 steps = 250 s; the expert needs 130-180 s).
 
     ## Arguments
     | argument | default | meaning |
@@ -140,7 +140,9 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
     | force_soft | 100.0 | N, tool force above which the force cost starts |
     | w_door, w_progress, w_force, success_bonus | 10, 10, 1, 100 | reward weights |
     | render_mode | None | "rgb_array" or "human" |
-    | width, height, camera | 640, 480, "front" | rendering |
+    | width, height, camera, shadows | 640, 480, "front", True | rendering |
+    | touch_force_rise | 25.0 | N, rise of the tool force within a step that ends the body's motion (None: off) |
+    | gait_contact_force | 30.0 | N, tool force above which no tripod lifts |
     | geometry | DEFAULT_GEOMETRY | robot dimensions |
 
     ## Version History
@@ -168,6 +170,7 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
         width: int = 640,
         height: int = 480,
         camera: str = C.FRONT_CAMERA,
+        shadows: bool = True,
         geometry: RobotGeometry = DEFAULT_GEOMETRY,
     ) -> None:
         EzPickle.__init__(
@@ -188,6 +191,7 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
             width=width,
             height=height,
             camera=camera,
+            shadows=shadows,
             geometry=geometry,
         )
         if not isinstance(frame_skip, int) or not 1 <= frame_skip <= 1000:
@@ -211,6 +215,7 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
         self.weights = {"door": w_door, "progress": w_progress, "force": w_force, "success": success_bonus}
         self.render_mode = render_mode
         self.width, self.height, self.camera = width, height, camera
+        self.shadows = bool(shadows)
         self.geometry = geometry
         self.controller = BodyController(geometry=geometry, mass_damper=mass_damper, gait=gait)
         self.metadata = {**self.metadata, "render_fps": round(1.0 / (frame_skip * self.controller.dt))}
@@ -334,6 +339,8 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
                 self._renderer = mujoco.Renderer(physics.model, self.height, self.width)
                 self._renderer_model = physics.model
             self._renderer.update_scene(physics.data, camera=self.camera)
+            # Software GL renders ~3x faster without shadows (shared/notes/mujoco-modeling.md).
+            self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = self.shadows
             return self._renderer.render()
         if self.render_mode == "human":
             from mujoco import viewer  # needs a display: imported only when asked for

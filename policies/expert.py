@@ -5,8 +5,8 @@ through the 6-D virtual body wrench.  Phases, as in ``shared/paper/equations.md`
 section 2:
 
 1. ``locate_door``: three forward touches O->A, O'->B, O''->C (back+left and
-   back+up between them, Eq. 8); door normal, yaw and pitch from Eqs (9)-(14)
-   (without the inverse printed in Eq. 14).
+   back+down between them: Eq. 8 has back+up, see ``touch_raise``); door normal,
+   yaw and pitch from Eqs (9)-(14) (without the inverse printed in Eq. 14).
 2. ``align``: Eq. (15): turn by the yaw (and pitch) so the tool's horizontal rod
    is normal to the door; the legs follow in the 3-3 gait.
 3. ``locate_handle``: cycles of touch door / back off into the door-lever gap /
@@ -73,7 +73,8 @@ class ExpertParams:
     touch_force: float = 6.0  # N, a force pulse against the motion (paper: "force pulse")
     first_touch_max: float = 1.2  # m, give up finding the door after this forward travel
     backoff_lateral: float = 0.15  # m, O' is this far left of A (and as far back: Eq. 8)
-    backoff_up: float = 0.10  # m, O'' is this far above B (and as far back)
+    touch_raise: float = 0.10  # m, body raised for touches A, B: the rod clears the lever band
+    backoff_down: float = 0.20  # m, O'' is this far below B (and as far back): rod under the band
     align_tool_clearance: float = 0.10  # m, tool tip to door plane after aligning
     gap_backoff: float = 0.02  # m, back-off after touching the door: rod centre ~3 cm off the face
     search_step: float = 0.20  # m, longest sideways move of one search cycle (tool workspace)
@@ -306,6 +307,11 @@ class ExpertPolicy:
             if travelled >= max_distance:
                 return None
             self._check_timeout()
+            if self._steps_since_landing < 3:
+                # Never run into a contact with a tripod in the air: a swing shakes the body,
+                # and the shake against a rigid contact reads hundreds of newtons.
+                yield self._action(np.zeros(3))
+                continue
             offset = self.position - start
             perpendicular = offset - (offset @ direction) * direction
             along = speed if travelled >= fast_for else min(p.travel_speed, max(speed, 2.0 * (fast_for - travelled)))
@@ -354,11 +360,15 @@ class ExpertPolicy:
         self.rot_o = self.rotation
         forward = self.rot_o @ np.array([0.0, 0.0, -1.0])
         pulse_z: Callable[[FloatArray], bool] = lambda w: w[2] > p.touch_force  # noqa: E731
+        # The tool's vertical rod spans the handle band at the home height, so a touch could land
+        # on the lever instead of the door.  A and B are touched with the rod above the band
+        # (body raised), C below it (back + down instead of Eq. 8's back + up; same geometry).
+        yield from self._move_to(self.origin + self.rot_o @ np.array([0.0, p.touch_raise, 0.0]))
         touches = []
         for k in range(3):
             # Touch A at a moderate speed (the door distance is unknown); from O'' the door is
-            # backoff_up further than at B whatever its yaw, so most of that move goes fast.
-            fast = max(0.0, p.backoff_up - 0.03) if k == 2 else 0.0
+            # as far as the back-off whatever its yaw, so most of that move goes fast.
+            fast = max(0.0, p.backoff_down - 0.03) if k == 2 else 0.0
             speed = p.first_touch_speed if k == 0 else p.touch_speed
             hit = yield from self._guarded(
                 forward, p.first_touch_max if k == 0 else 0.6, pulse_z, speed=speed, fast_for=fast
@@ -368,10 +378,11 @@ class ExpertPolicy:
             touches.append(hit)
             if k == 0:  # A -> O': back and left, equal parts
                 target = hit + self.rot_o @ np.array([-p.backoff_lateral, 0.0, p.backoff_lateral])
-            elif k == 1:  # B -> O'': back and up, equal parts
-                target = hit + self.rot_o @ np.array([0.0, p.backoff_up, p.backoff_up])
-            else:
-                target = hit + self.rot_o @ np.array([0.0, 0.0, 0.05])
+            elif k == 1:  # B -> O'': back and down, equal parts: first back, clear of the lever
+                yield from self._move_to(hit + self.rot_o @ np.array([0.0, 0.0, p.backoff_down]))
+                target = hit + self.rot_o @ np.array([0.0, -p.backoff_down, p.backoff_down])
+            else:  # straight back before anything else, so no later move sweeps the handle band
+                target = hit + self.rot_o @ np.array([0.0, 0.0, 0.15])
             yield from self._move_to(target)
         a, b, c = touches
         normal = np.cross(a - b, c - b)  # Eq. (9)

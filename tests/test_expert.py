@@ -1,0 +1,124 @@
+"""The paper's expert on the real simulation (``HexDoor-v0``, closed-chain physics)."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import hexdoor_env  # noqa: F401
+from policies.expert import ExpertPolicy
+
+NOISELESS = {"ft_noise_std": 0.0, "lateral_offset": 0.0}
+
+
+def run_expert(scenario: dict, *, max_steps: int = 12500, stop_after_phase: str | None = None) -> dict:
+    env = gym.make("HexDoor-v0").unwrapped
+    obs, info = env.reset(seed=3, options={"scenario": scenario})
+    truth = env.ground_truth()
+    expert = ExpertPolicy()
+    for _ in range(max_steps):
+        action = expert.act(obs)
+        if expert.stop_requested:
+            env.declare_blocked()
+        obs, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated or (stop_after_phase and expert.phase != stop_after_phase
+                                       and any(p == stop_after_phase for _, p in expert.phase_log)):
+            break
+    return {"info": info, "expert": expert, "truth": truth}
+
+
+def _errors(result: dict) -> tuple[float, float]:
+    est, truth = result["expert"].estimates, result["truth"]
+    yaw = abs(est["door_yaw_deg"] - truth["door_yaw_deg"])
+    handle = 1e3 * float(np.linalg.norm(est["handle_origin"] - truth["handle_origin_start"]))
+    return yaw, handle
+
+
+def test_expert_locates_the_door_plane_within_a_degree() -> None:
+    for yaw in (-30.0, 40.0):
+        result = run_expert({**NOISELESS, "door_yaw_deg": yaw}, stop_after_phase="locate_door")
+        est = result["expert"].estimates
+        assert abs(est["door_yaw_deg"] - result["truth"]["door_yaw_deg"]) < 1.0
+        normal = est["door_normal"]
+        assert np.degrees(np.arccos(np.clip(normal @ result["truth"]["door_normal_start"], -1, 1))) < 1.0
+        assert result["info"]["peak_tool_force"] < 250.0
+
+
+def test_expert_sees_only_sensor_data_until_it_touches() -> None:
+    """Moving the door changes nothing the expert does until the tool touches it."""
+    actions = []
+    for distance, width in ((0.30, 1.13), (0.34, 1.3)):
+        env = gym.make("HexDoor-v0").unwrapped
+        obs, _ = env.reset(seed=0, options={"scenario": {**NOISELESS, "door_distance": distance,
+                                                          "door_width": width, "door_yaw_deg": 10.0}})
+        expert = ExpertPolicy()
+        run = []
+        for _ in range(1200):
+            a = expert.act(obs)
+            obs, *_ = env.step(a)
+            # Ground truth, for the test only: stop at the first real tool contact.
+            if np.linalg.norm(env.physics.tool_contact_force_world()) > 0.1:
+                break
+            run.append(a.copy())
+        actions.append(np.array(run))
+    n = min(len(a) for a in actions)
+    assert n > 100
+    # Equal up to floating-point noise of two different compiled scenes (~1e-6): the expert's
+    # actions do not depend on where the door is until the tool feels it.
+    np.testing.assert_allclose(actions[0][:n], actions[1][:n], atol=1e-4)
+    assert len(actions[0]) != len(actions[1])  # ...and then they do: the doors are elsewhere
+
+
+def test_expert_opens_the_paper_door_and_walks_through_from_a_straight_start() -> None:
+    result = run_expert({**NOISELESS, "door_yaw_deg": 0.0, "handle_side": "right"})
+    info = result["info"]
+    assert info["termination"] == "success" and info["is_success"]
+    yaw_err, handle_err = _errors(result)
+    assert yaw_err < 1.0
+    assert handle_err < 10.0
+    assert info["peak_tool_force"] < 250.0
+    phases = [p for _, p in result["expert"].phase_log]
+    assert phases == ["locate_door", "align", "locate_handle", "open_door", "walk_through"]
+
+
+def test_expert_stops_safely_at_a_locked_door() -> None:
+    result = run_expert({**NOISELESS, "locked": True, "handle_side": "right"})
+    info = result["info"]
+    assert info["termination"] == "blocked" and info["correct_outcome"]
+    assert result["expert"].stop_reason == "door_blocked"
+    assert info["peak_tool_force"] < 250.0  # stopped below the task's force limit
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "scenario",
+    [
+        {"door_yaw_deg": 45.0, "handle_side": "right"},
+        {"door_yaw_deg": -45.0, "handle_side": "right"},
+        {"door_yaw_deg": 0.0, "handle_side": "left"},
+        {"door_yaw_deg": 0.0, "handle_side": "right", "lateral_offset": 0.3},  # handle 4 cycles away
+    ],
+    ids=["yaw+45", "yaw-45", "handle-left", "handle-far"],
+)
+def test_expert_succeeds_across_the_paper_envelope(scenario: dict) -> None:
+    result = run_expert({"ft_noise_std": 0.0, "lateral_offset": 0.0, **scenario})
+    info = result["info"]
+    assert info["termination"] == "success", (info["termination"], result["expert"].stop_reason)
+    yaw_err, handle_err = _errors(result)
+    assert yaw_err < 1.0 and handle_err < 10.0
+
+
+def test_expert_predict_is_batched_like_an_sb3_model() -> None:
+    from stable_baselines3.common.env_util import make_vec_env
+
+    venv = make_vec_env("HexDoor-v0", n_envs=2, seed=0)
+    expert = ExpertPolicy()
+    obs = venv.reset()
+    actions, state = expert.predict(obs, episode_start=np.ones(2, dtype=bool))
+    assert actions.shape == (2, 6) and state is None
+    for _ in range(5):
+        obs, *_ = venv.step(actions)
+        actions, _ = expert.predict(obs, episode_start=np.zeros(2, dtype=bool))
+    assert np.all(np.abs(actions) <= 1.0)
+    venv.close()
