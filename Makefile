@@ -11,6 +11,8 @@ setup:
 
 demo: setup
 	MUJOCO_GL=$(MUJOCO_GL) $(PY) -m eval.demo --out out/demo
+	MUJOCO_GL=$(MUJOCO_GL) $(PY) -m eval.cli eval --policy expert --suite paper --episodes 4 --seed 0 \
+		--workers 2 --out out/demo/expert --video
 
 test: setup
 	MUJOCO_GL=$(MUJOCO_GL) $(PY) -m pytest -n 2 -q

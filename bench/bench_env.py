@@ -65,6 +65,7 @@ SIM_SECONDS = 20.0  # s of simulated time per timed run of each case
 REPEATS = 3
 VEC_SECONDS = 20.0  # s of simulated time per env for the vector-env comparison
 VEC_WARMUP_STEPS = 10  # untimed vector-env steps before the timed ones
+CONTACT_FORCE = 10.0  # N, an observed tool force above this counts as a step in contact
 RATIO_GOAL = 0.8  # env physics throughput / raw mj_step throughput the project aims at
 WALK_ACTION = (-1.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # -X_R: full speed to the robot's left
 PUSH_ACTION = (0.0, 0.0, -0.3, 0.0, 0.0, 0.0)  # -Z_R: forward, 0.03 m/s
@@ -91,10 +92,11 @@ class EnvCase:
 
     def start(self) -> np.random.Generator:
         """Reset to the case's start (seed 0) and return the action generator (seed 0)."""
-        self.env.reset(seed=0, options=self._options())
+        self.env.reset(seed=0, options=self.reset_options())
         return np.random.default_rng(0)
 
-    def _options(self) -> dict[str, Any] | None:
+    def reset_options(self) -> dict[str, Any] | None:
+        """The ``options`` of every ``reset`` of this case (the pinned scenario fields)."""
         return None if self.options is None else {"scenario": dict(self.options)}
 
 
@@ -148,16 +150,18 @@ def env_run(case: EnvCase, steps: int) -> dict[str, float]:
     prev_time = 0.0
     episodes_ended = 0
     reset_wall = 0.0
+    touching = 0
     step = env.step
     start = time.perf_counter()
     for _ in range(steps):
-        _, _, terminated, truncated, info = step(case.action(rng))
+        obs, _, terminated, truncated, info = step(case.action(rng))
+        touching += bool(obs[0] ** 2 + obs[1] ** 2 + obs[2] ** 2 > CONTACT_FORCE**2)
         sim_time += info["sim_time"] - prev_time
         prev_time = info["sim_time"]
         if terminated or truncated:
             episodes_ended += 1
             t0 = time.perf_counter()
-            env.reset(options=case._options())
+            env.reset(options=case.reset_options())
             reset_wall += time.perf_counter() - t0
             prev_time = 0.0
     wall = time.perf_counter() - start
@@ -171,6 +175,7 @@ def env_run(case: EnvCase, steps: int) -> dict[str, float]:
         "reset_wall_s": reset_wall,
         "wall_s": wall,
         "ticks_per_step": sim_time / dt / steps,
+        "contact_fraction": touching / steps,
         "frame_skip": frame_skip,
     }
 
@@ -259,7 +264,7 @@ def profile_run(case: EnvCase, steps: int) -> dict[str, Any]:
             if terminated or truncated:
                 # The reset's own mj_step calls (the 0.3 s settle) must not count as step time.
                 saved = dict(timers.seconds), dict(timers.calls)
-                env.reset(options=case._options())
+                env.reset(options=case.reset_options())
                 timers.seconds, timers.calls = saved
                 resets += 1
     top = [label for label in labels if "/" not in label]
@@ -365,7 +370,7 @@ def print_report(result: dict[str, Any]) -> None:
     print(f"raw mj_step from the reset state: {raw:8.0f} steps/s = {raw * result['dt']:.1f} x real time")
     head = (
         f"{'case':8s} {'env st/s':>9s} {'min':>7s} {'max':>7s} {'sim s/s':>8s} {'phys st/s':>10s} "
-        f"{'env/raw':>8s} {'goal':>5s} {'resets':>6s} {'st/s w/o resets':>16s}"
+        f"{'env/raw':>8s} {'goal':>5s} {'resets':>6s} {'st/s w/o resets':>16s} {'contact':>7s}"
     )
     print(head)
     print("-" * len(head))
@@ -374,9 +379,13 @@ def print_report(result: dict[str, Any]) -> None:
             f"{name:8s} {case['env_steps_per_s']:9.1f} {case['env_steps_per_s_min']:7.1f} "
             f"{case['env_steps_per_s_max']:7.1f} {case['sim_s_per_wall_s']:8.2f} "
             f"{case['physics_steps_per_s']:10.0f} {case['ratio_env_over_raw']:8.3f} {RATIO_GOAL:5.2f} "
-            f"{case['episodes_ended']:6d} {case['env_steps_per_s_without_resets']:16.1f}"
+            f"{case['episodes_ended']:6d} {case['env_steps_per_s_without_resets']:16.1f} "
+            f"{100 * case['contact_fraction']:6.0f}%"
         )
-    print("\nenv/raw = env steps/s * frame_skip / raw steps/s")
+    print(
+        "\nenv/raw = env steps/s * frame_skip / raw steps/s; contact = share of steps whose observed tool "
+        f"force exceeds {CONTACT_FORCE:g} N"
+    )
 
     print("\nper-part profile of one env step (us per env step, % of env.step)")
     names = list(result["profile"])
@@ -461,6 +470,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         env_result[case.name] = {
             **med,
             "episodes_ended": int(case.runs[0]["episodes_ended"]),
+            "contact_fraction": float(case.runs[0]["contact_fraction"]),
             "frame_skip": frame_skip,
             "env_steps_per_s_min": min(sps),
             "env_steps_per_s_max": max(sps),

@@ -60,8 +60,8 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument(
         "--max-steps",
         type=int,
-        default=12500,
-        help="max steps per episode, 20 ms each (default: 12500 = 250 s, as registered)",
+        default=15000,
+        help="max steps per episode, 20 ms each (default: 15000 = 300 s, as registered)",
     )
     ev.add_argument("--no-progress", action="store_true", help="no progress bar")
     ev.add_argument("--no-figures", action="store_true", help="skip the PNG figures")

@@ -500,7 +500,7 @@ def run_episode(
     *,
     record: bool = False,
     video_path: str | None = None,
-    max_steps: int = 12500,
+    max_steps: int = 15000,
     env_kwargs: Mapping[str, Any] | None = None,
     policy_factory: Callable[[], Any] | None = None,
 ) -> dict[str, Any]:
@@ -770,7 +770,7 @@ def evaluate(
     video: bool = False,
     progress: bool = True,
     *,
-    max_steps: int = 12500,
+    max_steps: int = 15000,
     env_kwargs: Mapping[str, Any] | None = None,
     figures: bool = True,
 ) -> dict[str, Any]:

@@ -22,5 +22,5 @@ if "HexDoor-v0" not in gymnasium.registry:
     gymnasium.register(
         id="HexDoor-v0",
         entry_point="hexdoor_env.door_env:HexDoorEnv",
-        max_episode_steps=12500,
+        max_episode_steps=15000,
     )

@@ -127,7 +127,7 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
     gap over 5 mm); ``blocked`` (the policy declared the door blocked with
     :meth:`declare_blocked`).  ``info["correct_outcome"]`` is true for success on an
     openable door and for ``blocked`` on a locked one.  Truncation comes from
-    ``max_episode_steps`` in ``register()`` (12500 steps = 250 s; the expert needs 130-180 s).
+    ``max_episode_steps`` in ``register()`` (15000 steps = 300 s; the expert needs 130-240 s).
 
     ## Arguments
     | argument | default | meaning |
@@ -141,7 +141,7 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
     | w_door, w_progress, w_force, success_bonus | 10, 10, 1, 100 | reward weights |
     | render_mode | None | "rgb_array" or "human" |
     | width, height, camera, shadows | 640, 480, "front", True | rendering |
-    | touch_force_rise | 25.0 | N, rise of the tool force within a step that ends the body's motion (None: off) |
+    | touch_force_rise | 25.0 | N, tool-force rise within a step that stops the body (None: off) |
     | gait_contact_force | 30.0 | N, tool force above which no tripod lifts |
     | geometry | DEFAULT_GEOMETRY | robot dimensions |
 

@@ -164,7 +164,9 @@ class TripodGait:
                 self._start_swing(pose, velocity, other)
                 return
         predicted = self.offsets(predict_pose(pose, velocity, p.lookahead))
-        at_rest = np.linalg.norm(velocity[:3]) < p.rest_speed and np.linalg.norm(velocity[3:]) < p.rest_turn_rate
+        at_rest = (
+            np.linalg.norm(velocity[:3]) < p.rest_speed and np.linalg.norm(velocity[3:]) < p.rest_turn_rate
+        )
         if at_rest and np.max(predicted) > p.recentre_threshold:
             # "Legs follow" (paper Fig. 4): a body at rest brings its feet back under it.
             worst = [float(np.max(predicted[idx])) for idx in TRIPOD_INDICES]
@@ -200,7 +202,9 @@ class TripodGait:
             legs = TRIPOD_INDICES[self.swing_tripod]
             t = self.swing_elapsed + dt * np.arange(1, ticks + 1)
             s = np.clip(t / self.params.swing_duration, 0.0, 1.0)
-            feet[:, legs] = swing_path(self.swing_from[legs], self.swing_to[legs], s, self.params.swing_height)
+            feet[:, legs] = swing_path(
+                self.swing_from[legs], self.swing_to[legs], s, self.params.swing_height
+            )
             stance[:, legs] = (s >= 1.0)[:, None]
         return feet, stance
 

@@ -64,8 +64,10 @@ class RobotGeometry:
     d_s: float = 0.05  # m, half of |S_i2 S_i3|
     h_u: float = 0.10  # m, distance of O_iL from line U_i2 U_i3
     h_s: float = 0.05  # m, distance of O_iA from line S_i2 S_i3
-    stroke_up: tuple[float, float] = (0.30, 0.66)  # m, limits of l_i1 (lets the body crouch 15 cm to turn a low handle)
-    stroke_ups: tuple[float, float] = (0.12, 0.48)  # m, limits of l_i2, l_i3 (a crouched body still lifts a foot)
+    # Stroke limits: wide enough for the body to crouch ~15 cm (turning a low handle) and
+    # still lift a foot.
+    stroke_up: tuple[float, float] = (0.30, 0.66)  # m, limits of l_i1
+    stroke_ups: tuple[float, float] = (0.12, 0.48)  # m, limits of l_i2, l_i3
     u_joint_limit: float = 0.6  # rad, |theta_i1|, |theta_i2| of U_i1
     ups_u_joint_limit: float = 0.8  # rad, both angles of U_i2 and U_i3
     up_cylinder_mass: float = 1.6  # kg

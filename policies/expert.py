@@ -89,7 +89,9 @@ class ExpertParams:
     turn_max_angle: float = 1.0  # rad, give up turning beyond this (the stop is felt before)
     end_stop_force: float = 42.0  # N, |(F_x, F_y)| that means the handle reached its end stop
     press_depth: float = 0.006  # m, the arc target sits this far inside the lever (keeps contact)
-    push_distance: float = 0.045  # m, forward push with the handle held (the bolt clears the strike after ~4 cm)
+    push_distance: float = (
+        0.045  # m, forward push with the handle held (the bolt clears the strike after ~4 cm)
+    )
     blocked_force: float = 120.0  # N, F_z while pushing that means the door is blocked
     release_height: float = 0.08  # m, h of Eq. (19): over the handle top
     door_hold_speed: float = 0.012  # m/s, forward creep that keeps the tool on the door (Eq. 20)
@@ -185,7 +187,9 @@ class ExpertPolicy:
         single = obs.ndim == 1
         batch = obs[None] if single else obs
         while len(self._batch) < len(batch):
-            self._batch.append(ExpertPolicy(self.params, geometry=self.geometry, mass_damper=self.mass_damper))
+            self._batch.append(
+                ExpertPolicy(self.params, geometry=self.geometry, mass_damper=self.mass_damper)
+            )
         starts = np.ones(len(batch), dtype=bool) if episode_start is None else np.asarray(episode_start)
         actions = np.empty((len(batch), 6), dtype=np.float32)
         for i, ob in enumerate(batch):
@@ -314,7 +318,11 @@ class ExpertPolicy:
                 continue
             offset = self.position - start
             perpendicular = offset - (offset @ direction) * direction
-            along = speed if travelled >= fast_for else min(p.travel_speed, max(speed, 2.0 * (fast_for - travelled)))
+            along = (
+                speed
+                if travelled >= fast_for
+                else min(p.travel_speed, max(speed, 2.0 * (fast_for - travelled)))
+            )
             velocity = along * direction - p.position_gain * perpendicular
             if bias is not None:
                 velocity = velocity + bias
@@ -330,6 +338,11 @@ class ExpertPolicy:
             if settled >= 5:
                 return
             yield self._servo(target, self.params.travel_speed)
+
+    def _pulse(self, axis: int, sign: float) -> Callable[[FloatArray], bool]:
+        """Predicate: the wrench component ``axis`` times ``sign`` exceeds the touch force."""
+        threshold = self.params.touch_force
+        return lambda wrench: bool(sign * wrench[axis] > threshold)
 
     # -- the state machine -----------------------------------------------------
     def _set_phase(self, phase: str) -> None:
@@ -359,7 +372,7 @@ class ExpertPolicy:
         self.origin = self.position
         self.rot_o = self.rotation
         forward = self.rot_o @ np.array([0.0, 0.0, -1.0])
-        pulse_z: Callable[[FloatArray], bool] = lambda w: w[2] > p.touch_force  # noqa: E731
+        pulse_z = self._pulse(2, 1.0)
         # The tool's vertical rod spans the handle band at the home height, so a touch could land
         # on the lever instead of the door.  A and B are touched with the rod above the band
         # (body raised), C below it (back + down instead of Eq. 8's back + up; same geometry).
@@ -443,7 +456,7 @@ class ExpertPolicy:
                 # 4a: touch the door, back off into the gap between door and lever.
                 gap = self._plane_distance(self.tool_tip()) - p.rod_radius
                 hit = yield from self._guarded(
-                    forward, gap + 0.05, lambda w: w[2] > p.touch_force, fast_for=max(0.0, gap - 0.02)
+                    forward, gap + 0.05, self._pulse(2, 1.0), fast_for=max(0.0, gap - 0.02)
                 )
                 if hit is None:
                     raise _Stop("door_lost")
@@ -453,7 +466,7 @@ class ExpertPolicy:
                 # 4b: sideways up to one search step; a pulse on X_R is the lever's neck.
                 step = min(p.search_step, p.search_range - travelled)
                 neck = yield from self._guarded(
-                    side * right, step, lambda w, s=side: -s * w[0] > p.touch_force, speed=p.search_speed
+                    side * right, step, self._pulse(0, -side), speed=p.search_speed
                 )
                 if neck is None:
                     travelled += step
@@ -463,7 +476,7 @@ class ExpertPolicy:
                 yield from self._move_to(f_pos - side * right * p.lever_backoff)
                 yield from self._legs_follow()  # the feet re-centre before the handle work
                 g_prime = self.position
-                lever = yield from self._guarded(-up, p.drop_max, lambda w: w[1] > p.touch_force)
+                lever = yield from self._guarded(-up, p.drop_max, self._pulse(1, 1.0))
                 if lever is None:
                     yield from self._move_to(g_prime)
                     travelled += float((f_pos - self.aligned_start) @ (side * right))
@@ -583,7 +596,9 @@ class ExpertPolicy:
             lateral = offset - (offset @ forward) * forward
             lateral = lateral - (lateral @ up) * up  # keep the line sideways...
             height_error = home_height - float(self.position @ up)  # ...and rise over the handle
-            velocity = p.walk_speed * forward - p.position_gain * lateral + p.position_gain * height_error * up
+            velocity = (
+                p.walk_speed * forward - p.position_gain * lateral + p.position_gain * height_error * up
+            )
             yield self._action(velocity)
         yield from self._hold(10)
 
