@@ -293,8 +293,8 @@ class ExpertPolicy:
         The body is held on the line through the start point (a P loop on the
         perpendicular error).  The first ``fast_for`` metres, where no contact is
         expected, go at ``travel_speed``.  Returns the body position at the touch, or None.
-        A pulse is believed when it lasts two steps while all six feet have stood for
-        at least four steps, or at once when it is 2.5 times the threshold.
+        A pulse is believed at once when all six feet have stood for at least four
+        steps, else when it lasts two steps or is 2.5 times the threshold.
         """
         p = self.params
         speed = speed or p.touch_speed
@@ -302,10 +302,13 @@ class ExpertPolicy:
         direction = direction / np.linalg.norm(direction)
         pulses = 0
         while True:
-            # A pulse counts when it lasts two steps with all feet down for a while: a tripod
-            # landing jolts the tool by up to ~14 N, mostly along Y_R, for two or three steps.
-            pulses = pulses + 1 if touched(self.wrench) and self._steps_since_landing >= 4 else 0
-            if pulses >= 2 or touched(self.wrench * 0.4):
+            # A pulse counts at once when all feet have stood for a while; otherwise it must last
+            # two steps or be strong: a tripod landing jolts the tool by up to ~7 N for a step or two.
+            # Reacting at the first step matters: a latched door gives ~1 mm (the bolt's play) and
+            # then stops hard, so a late reaction meets the latch at full approach speed.
+            stable = self._steps_since_landing >= 4
+            pulses = pulses + 1 if touched(self.wrench) else 0
+            if (stable and pulses >= 1) or pulses >= 2 or touched(self.wrench * 0.4):
                 return self.position
             travelled = float((self.position - start) @ direction)
             if travelled >= max_distance:
@@ -418,6 +421,10 @@ class ExpertPolicy:
             touches=[t.copy() for t in touches],
         )
 
+    def _door_axes(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Right, up and forward (into the door) of the aligned robot, in the GCS."""
+        return self.door_rot[:, 0].copy(), self.door_rot[:, 1].copy(), -self.door_normal
+
     def _plane_distance(self, point: FloatArray) -> float:
         return float((point - self.door_point) @ self.door_normal)
 
@@ -444,10 +451,7 @@ class ExpertPolicy:
         """Phase 3 (Eqs 16-17): cycles right, then left, until the handle is felt."""
         self._set_phase("locate_handle")
         p = self.params
-        rot = self.door_rot
-        right = rot @ np.array([1.0, 0.0, 0.0])
-        up = rot @ np.array([0.0, 1.0, 0.0])
-        forward = -self.door_normal
+        right, up, forward = self._door_axes()
         for side in (1.0, -1.0):
             # Back to the aligned start at the start of each direction.
             yield from self._move_to(self.aligned_start)
@@ -514,10 +518,7 @@ class ExpertPolicy:
         """Phase 4 (Eq. 18): turn the handle down to its stop, then push the door."""
         self._set_phase("open_door")
         p = self.params
-        rot = self.door_rot
-        right = rot @ np.array([1.0, 0.0, 0.0])
-        up = rot @ np.array([0.0, 1.0, 0.0])
-        forward = -self.door_normal
+        right, up, forward = self._door_axes()
         side = self.handle_side
         # The horizontal rod's axis touches the lever top at radius r from the handle axis.
         axis_point = self.handle_origin + self.door_normal * float(
@@ -567,10 +568,7 @@ class ExpertPolicy:
         """Phase 5 (Eqs 19-21): release the handle, line up with the door, walk through."""
         self._set_phase("walk_through")
         p = self.params
-        rot = self.door_rot
-        right = rot @ np.array([1.0, 0.0, 0.0])
-        up = rot @ np.array([0.0, 1.0, 0.0])
-        forward = -self.door_normal
+        right, up, forward = self._door_axes()
         side = self.handle_side
         hold = forward * p.door_hold_speed
         # Eq. (19): up over the handle, keeping the tool pressed on the door.
