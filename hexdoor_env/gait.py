@@ -56,7 +56,7 @@ class GaitParams:
     step_trigger: float = 0.08  # m, predicted foot offset from nominal that starts a step
     follow_threshold: float = 0.015  # m, the other tripod follows if off by more than this
     lookahead: float = 0.4  # s, prediction horizon for the trigger
-    swing_duration: float = 0.5  # s, of which 0.1 s unloading and 0.1 s loading
+    swing_duration: float = 0.6  # s, of which 0.12 s unloading and 0.12 s loading
     swing_height: float = 0.05  # m, foot clearance at mid-swing
     placement_lead: float = 0.4  # s, feet land where they are nominal this long after landing
     max_placement: float = 0.09  # m, largest landing offset from the nominal foot position

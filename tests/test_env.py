@@ -164,7 +164,7 @@ def test_sideways_action_walks_a_metre_in_the_3_3_gait() -> None:
     env = make()
     env.reset(seed=0, options={"scenario": {**STRAIGHT, "door_distance": 0.6}})
     y0 = env.physics.data.qpos[1]
-    heights, swings, lifted_sets = [], set(), set()
+    heights, swings, lifted_sets, gaps = [], set(), set(), []
     for _ in range(900):
         obs, _, terminated, _, info = env.step(np.array([-1.0, 0, 0, 0, 0, 0]))  # -X_R: leftward
         assert not terminated, info["termination"]
@@ -172,12 +172,14 @@ def test_sideways_action_walks_a_metre_in_the_3_3_gait() -> None:
         swings.add(int(np.argmax(obs[45:48])))
         lifted = tuple(int(i) + 1 for i in np.nonzero(info["feet_world"][:, 2] > 0.036)[0])
         lifted_sets.add(lifted)
+        gaps.append(info["loop_gap"])
         if env.physics.data.qpos[1] - y0 > 1.05:
             break
     assert env.physics.data.qpos[1] - y0 > 1.0  # left is +y in the world
     assert swings == {0, 1, 2}  # both tripods stepped, and all six feet stood between steps
     assert info["gait_steps"] >= 8
     assert np.ptp(heights) < 0.02
+    assert max(gaps) < 1e-4  # closed chains stay closed while walking (< 0.1 mm)
     # Never fewer than three feet on the ground: only whole or partial tripods are ever lifted.
     assert {(1, 3, 5), (2, 4, 6)} <= lifted_sets
     assert all(set(f) <= {1, 3, 5} or set(f) <= {2, 4, 6} for f in lifted_sets)
@@ -253,3 +255,18 @@ def test_ppo_trains_2000_steps_in_a_subprocess(tmp_path) -> None:  # type: ignor
     result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=600)
     assert result.returncode == 0, result.stderr[-2000:]
     assert "ok" in result.stdout
+
+
+def test_record_video_wrapper_records_frames(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """Gymnasium's RecordVideo films the env headless and writes an MP4."""
+    from gymnasium.wrappers import RecordVideo
+
+    env = gym.make("HexDoor-v0", render_mode="rgb_array", width=96, height=72, shadows=False)
+    wrapped = RecordVideo(env, video_folder=str(tmp_path), episode_trigger=lambda e: True, disable_logger=True)
+    wrapped.reset(seed=0)
+    for _ in range(4):
+        wrapped.step(np.zeros(6))
+    assert len(wrapped.recorded_frames) == 5 and wrapped.recorded_frames[0].shape == (72, 96, 3)
+    wrapped.close()
+    videos = list(tmp_path.glob("*.mp4"))
+    assert videos and videos[0].stat().st_size > 0
