@@ -24,3 +24,7 @@ if "HexDoor-v0" not in gymnasium.registry:
         entry_point="hexdoor_env.door_env:HexDoorEnv",
         max_episode_steps=15000,
     )
+
+from hexdoor_env.phase_envs import register_phase_envs  # noqa: E402
+
+register_phase_envs()

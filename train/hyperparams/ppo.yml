@@ -1,0 +1,44 @@
+# PPO hyperparameters, rl-baselines3-zoo style: one entry per env id, shared defaults by anchor.
+#
+# Run keys: n_timesteps, policy, n_envs, normalize (true/false or VecNormalize kwargs),
+# env_kwargs (for gym.make), max_episode_steps.  Every other key is a PPO argument;
+# learning_rate and clip_range may be "lin_<value>" (linear decay), policy_kwargs a
+# "dict(...)" string as in the zoo.  `residual:` holds the overrides for `--residual`
+# runs (train/residual.py): its `scale` and `observe_expert_action` configure the wrapper,
+# the rest replaces the entry's values.
+#
+# Untuned starting points: nothing here has been trained to convergence yet.
+
+default: &default
+  policy: MlpPolicy
+  n_envs: 2              # SubprocVecEnv; the project's machines have 2 cores
+  normalize: true        # VecNormalize (obs and reward), saved as vecnormalize.pkl
+  n_steps: 2048          # per env: 82 s of simulated time per env per update
+  batch_size: 256
+  n_epochs: 10
+  gamma: 0.995           # ~4 s horizon at 20 ms steps
+  gae_lambda: 0.95
+  learning_rate: 3.0e-4
+  clip_range: 0.2
+  ent_coef: 0.0
+  max_grad_norm: 0.5
+  # Small initial action noise: a unit of action is 0.1 m/s; the door tolerates little.
+  policy_kwargs: "dict(log_std_init=-1.0, net_arch=dict(pi=[256, 256], vf=[256, 256]))"
+  residual:
+    scale: 0.3
+    observe_expert_action: true
+    # The correction starts near zero (the expert alone) with small noise.
+    policy_kwargs: "dict(log_std_init=-2.0, net_arch=dict(pi=[256, 256], vf=[256, 256]))"
+
+HexDoorLocateHandle-v0:
+  <<: *default
+  n_timesteps: !!float 3e6
+
+HexDoorLocateDoor-v0:
+  <<: *default
+  n_timesteps: !!float 3e6
+
+HexDoor-v0:
+  <<: *default
+  n_timesteps: !!float 1e7
+  gamma: 0.998
