@@ -25,6 +25,6 @@ if "HexDoor-v0" not in gymnasium.registry:
         max_episode_steps=15000,
     )
 
-from hexdoor_env.phase_envs import register_phase_envs  # noqa: E402
+from hexdoor_env.phase_envs import register_phase_envs
 
 register_phase_envs()
