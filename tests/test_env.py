@@ -262,7 +262,9 @@ def test_record_video_wrapper_records_frames(tmp_path) -> None:  # type: ignore[
     from gymnasium.wrappers import RecordVideo
 
     env = gym.make("HexDoor-v0", render_mode="rgb_array", width=96, height=72, shadows=False)
-    wrapped = RecordVideo(env, video_folder=str(tmp_path), episode_trigger=lambda e: True, disable_logger=True)
+    wrapped = RecordVideo(
+        env, video_folder=str(tmp_path), episode_trigger=lambda e: True, disable_logger=True
+    )
     wrapped.reset(seed=0)
     for _ in range(4):
         wrapped.step(np.zeros(6))
