@@ -185,7 +185,14 @@ def plot_rate_by_bins(
         ci_lo, ci_hi = wilson_interval(k, n)
         ax.bar(centre, rate, width=0.85 * width, color="tab:blue", alpha=0.75)
         ax.errorbar(
-            centre, rate, yerr=[[rate - ci_lo], [ci_hi - rate]], color="k", capsize=3, lw=1, marker="o", ms=3
+            centre,
+            rate,
+            yerr=[[max(0.0, rate - ci_lo)], [max(0.0, ci_hi - rate)]],
+            color="k",
+            capsize=3,
+            lw=1,
+            marker="o",
+            ms=3,
         )
         ax.text(centre, min(ci_hi + 0.02, 1.06), f"{k}/{n}", ha="center", va="bottom", fontsize=8)
     ax.set_xticks(list(edges))
