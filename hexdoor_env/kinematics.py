@@ -34,6 +34,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from hexdoor_env.frames import homogeneous
 from hexdoor_env.geometry import DEFAULT_GEOMETRY, NUM_LEGS, RobotGeometry
 
 FloatArray = NDArray[np.float64]
@@ -676,13 +677,6 @@ def feet_in_body(
 # ---------------------------------------------------------------------------
 # Body pose from the stance legs (Eq 5)
 # ---------------------------------------------------------------------------
-def _pose(rot: FloatArray, origin: FloatArray) -> FloatArray:
-    pose = np.eye(4)
-    pose[:3, :3] = rot
-    pose[:3, 3] = origin
-    return pose
-
-
 def _nearest_rotation(m: FloatArray) -> FloatArray:
     """The rotation nearest to ``m`` in the Frobenius norm (SVD polar factor with det = +1)."""
     u_mat, _, vt = np.linalg.svd(m)
@@ -696,7 +690,7 @@ def _kabsch(body_pts: FloatArray, ground_pts: FloatArray) -> FloatArray:
     cb = body_pts.mean(axis=0)
     cg = ground_pts.mean(axis=0)
     rot = _nearest_rotation((ground_pts - cg).T @ (body_pts - cb))
-    return _pose(rot, cg - rot @ cb)
+    return homogeneous(rot, cg - rot @ cb)
 
 
 def _trilaterate_above(points: FloatArray, radii: FloatArray) -> FloatArray:
@@ -804,4 +798,4 @@ def body_pose_from_stance(
         return _kabsch(body, ground)
     origin = _trilaterate_above(ground, np.linalg.norm(body, axis=1))
     rot = _nearest_rotation((ground - origin).T @ np.linalg.inv(body.T))
-    return _pose(rot, origin)
+    return homogeneous(rot, origin)
