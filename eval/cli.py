@@ -45,6 +45,13 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument(
         "--suite", default="paper", choices=sorted(SUITES), help="scenario suite (default: paper)"
     )
+    ev.add_argument(
+        "--env",
+        default="HexDoor-v0",
+        choices=("HexDoor-v0", "HexDoorLocateHandle-v0", "HexDoorLocateDoor-v0"),
+        help="the full task (default) or a phase env; the expert is warm-started in the phase a "
+        "phase env starts in",
+    )
     ev.add_argument("--episodes", type=int, default=20, help="number of episodes (default: 20)")
     ev.add_argument("--seed", type=int, default=0, help="seed of the first episode; episode i uses seed+i")
     ev.add_argument(
@@ -60,8 +67,9 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument(
         "--max-steps",
         type=int,
-        default=15000,
-        help="max steps per episode, 20 ms each (default: 15000 = 300 s, as registered)",
+        default=None,
+        help="max steps per episode, 20 ms each (default: as the env is registered; HexDoor-v0: "
+        "15000 = 300 s)",
     )
     ev.add_argument("--no-progress", action="store_true", help="no progress bar")
     ev.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
@@ -91,7 +99,8 @@ def _eval(args: argparse.Namespace) -> int:
     from eval.harness import evaluate
 
     for name in ("episodes", "workers", "max_steps"):
-        if getattr(args, name) < 1:
+        value = getattr(args, name)
+        if value is not None and value < 1:
             print(f"hexdoor eval: --{name.replace('_', '-')} must be >= 1", file=sys.stderr)
             return 2
     try:
@@ -106,6 +115,7 @@ def _eval(args: argparse.Namespace) -> int:
             progress=not args.no_progress,
             max_steps=args.max_steps,
             figures=not args.no_figures,
+            env_id=args.env,
         )
     except (ValueError, ImportError, FileNotFoundError) as exc:  # a bad spec: no episode was run
         print(f"hexdoor eval: {exc}", file=sys.stderr)

@@ -56,6 +56,8 @@ from numpy.typing import NDArray
 
 import hexdoor_env  # noqa: F401  (registers HexDoor-v0, selects headless rendering)
 
+#: The env :func:`evaluate` runs unless told otherwise.
+DEFAULT_ENV_ID = "HexDoor-v0"
 #: Phases a policy may report once it has finished or given up; the phase that preceded
 #: them is the one the episode "ended in" (for a failure: the failing phase).
 TERMINAL_PHASES = frozenset({"done", "stopped"})
@@ -500,9 +502,10 @@ def run_episode(
     *,
     record: bool = False,
     video_path: str | None = None,
-    max_steps: int = 15000,
+    max_steps: int | None = 15000,
     env_kwargs: Mapping[str, Any] | None = None,
     policy_factory: Callable[[], Any] | None = None,
+    env_id: str = DEFAULT_ENV_ID,
 ) -> dict[str, Any]:
     """Run one episode and return its JSON-serialisable record.
 
@@ -513,9 +516,14 @@ def run_episode(
         record: also return ``trace``, a per-step list of ``sim_time``, ``phase``,
             ``tool_tip`` and ``feet`` (world, m) and ``wrench`` (obs[0:6], RCS, N and N m).
         video_path: write an MP4 of the episode here (every 2nd step rendered).
-        max_steps: ``max_episode_steps`` of the env (truncation = outcome ``"timeout"``).
+        max_steps: ``max_episode_steps`` of the env (truncation = outcome ``"timeout"``);
+            ``None``: the horizon ``env_id`` is registered with.
         env_kwargs: further ``HexDoorEnv`` keyword arguments.
         policy_factory: build the policy with this instead of ``load_policy(policy_spec)``.
+        env_id: ``HexDoor-v0`` or a phase env (``HexDoorLocateHandle-v0``,
+            ``HexDoorLocateDoor-v0``).  Where the env starts mid-task (its
+            ``expert_start_phase``), a policy with ``warm_start`` (the expert) is resumed in
+            that phase with the env's ``expert_handover()`` and ``expert_overrides``.
 
     Returns:
         The record: ``seed``, ``suite``, ``policy``, ``scenario``, ``outcome``
@@ -577,13 +585,14 @@ def run_episode(
             kwargs.setdefault("width", VIDEO_SIZE[0])
             kwargs.setdefault("height", VIDEO_SIZE[1])
             kwargs.setdefault("shadows", False)
-        env = gym.make(
-            "HexDoor-v0", scenario_distribution=SUITES[suite], max_episode_steps=max_steps, **kwargs
-        )
+        if max_steps is not None:
+            kwargs["max_episode_steps"] = max_steps
+        env = gym.make(env_id, scenario_distribution=SUITES[suite], **kwargs)
         base = env.unwrapped
         policy = policy_factory() if policy_factory is not None else load_policy(policy_spec)
         policy.reset()
         obs, info = env.reset(seed=int(seed))
+        _warm_start(policy, base, obs)
         rec["scenario"] = info["scenario"]
         truth = base.ground_truth()  # before anything moves: the door shut, the handle at rest
         rec["ground_truth"] = {
@@ -659,6 +668,15 @@ def run_episode(
     return to_jsonable(rec)
 
 
+def _warm_start(policy: Any, base: Any, obs: NDArray[Any]) -> None:
+    """Resume a warm-startable policy in the phase a phase env starts in (no-op for ``HexDoor-v0``)."""
+    phase = str(getattr(base, "expert_start_phase", "locate_door"))
+    if phase == "locate_door" or not hasattr(policy, "warm_start"):
+        return
+    overrides = dict(getattr(base, "expert_overrides", None) or {})
+    policy.warm_start(phase, obs, base.expert_handover(), **overrides)
+
+
 def _trace_row(t: float, phase: str, obs: NDArray[Any], info: Mapping[str, Any]) -> dict[str, Any]:
     return {
         "sim_time": t,
@@ -723,6 +741,11 @@ def summarise(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         "handle_error_mm": _stats([r.get("handle_error_mm") for r in records], ("mean", "median", "max")),
         "peak_tool_force_n": _stats([r.get("peak_tool_force_n") for r in records], ("median", "max")),
         "sim_time_s": _stats(sim, ("median", "mean", "total")),
+        # Simulated time of the successful episodes: the time to locate on the phase envs.
+        "success_sim_time_s": _stats(
+            [float(r.get("sim_time_s") or 0.0) for r in records if r.get("is_success")],
+            ("median", "mean", "max"),
+        ),
         "wall_time_s": _stats(wall, ("median", "mean", "total")),
         "steps": _stats([float(r.get("steps") or 0) for r in records], ("median", "total")),
         "realtime_factor": (sum(sim) / sum(wall)) if sum(wall) > 0 else None,
@@ -770,9 +793,10 @@ def evaluate(
     video: bool = False,
     progress: bool = True,
     *,
-    max_steps: int = 15000,
+    max_steps: int | None = 15000,
     env_kwargs: Mapping[str, Any] | None = None,
     figures: bool = True,
+    env_id: str = DEFAULT_ENV_ID,
 ) -> dict[str, Any]:
     """Evaluate a policy on ``episodes`` episodes of a suite and write the results into ``out_dir``.
 
@@ -792,9 +816,10 @@ def evaluate(
         out_dir: output directory (created).
         video: film the first episode.
         progress: show a tqdm progress bar.
-        max_steps: ``max_episode_steps`` of each episode.
+        max_steps: ``max_episode_steps`` of each episode (``None``: as registered).
         env_kwargs: further ``HexDoorEnv`` keyword arguments (picklable for workers).
         figures: write the PNG figures.
+        env_id: the env to run (see :func:`run_episode`).
 
     Returns:
         The content of ``results.json``: ``episodes``, ``suite``, ``policy``, ``seed``,
@@ -823,6 +848,10 @@ def evaluate(
     if suite not in SUITES:
         raise ValueError(f"unknown suite {suite!r}; known: {sorted(SUITES)}")
     resolve_policy(policy_spec)  # a bad spec fails here, not once per episode
+    if max_steps is None:
+        import gymnasium as gym
+
+        max_steps = gym.spec(env_id).max_episode_steps  # an unknown id fails here too
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     video_name = f"episode_{seed}.mp4"
@@ -835,6 +864,7 @@ def evaluate(
             "video_path": str(out / video_name) if (video and i == 0) else None,
             "max_steps": max_steps,
             "env_kwargs": dict(env_kwargs or {}),
+            "env_id": env_id,
         }
         for i in range(episodes)
     ]
@@ -874,6 +904,7 @@ def evaluate(
     sim_total = sum(float(r.get("sim_time_s") or 0.0) for r in light_records)
     results: dict[str, Any] = {
         "episodes": episodes,
+        "env_id": env_id,
         "suite": suite,
         "policy": policy_spec,
         "seed": seed,

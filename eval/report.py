@@ -68,7 +68,8 @@ def results_markdown(results: Mapping[str, Any]) -> str:
     """The Markdown report of an :func:`eval.harness.evaluate` result dict."""
     n = int(results["episodes"])
     lines = [
-        f"# hexdoor evaluation: `{results['policy']}` on the `{results['suite']}` suite",
+        f"# hexdoor evaluation: `{results['policy']}` on the `{results['suite']}` suite"
+        + (f" of `{results['env_id']}`" if results.get("env_id", "HexDoor-v0") != "HexDoor-v0" else ""),
         "",
         f"{n} episodes, seeds {results['seeds'][0]}..{results['seeds'][1]}, at most "
         f"{results['max_steps']} steps each, {results['workers']} worker(s).",
@@ -95,6 +96,10 @@ def results_markdown(results: Mapping[str, Any]) -> str:
             ],
             ["crashes", results["crashes"]],
             ["median simulated time per episode", f"{fmt(sim['median'])} s"],
+            [
+                "median simulated time of the successful episodes (time to locate on a phase env)",
+                f"{fmt((results.get('success_sim_time_s') or {}).get('median'))} s",
+            ],
             ["median wall time per episode", f"{fmt(wall['median'])} s"],
             ["real-time factor (total sim / total episode wall time)", fmt(results["realtime_factor"])],
             ["total wall time (all workers)", f"{fmt(results['total_wall_time_s'], 1)} s"],

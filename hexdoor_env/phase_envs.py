@@ -67,10 +67,14 @@ FloatArray = NDArray[np.float64]
 
 LOCATE_HANDLE_ID = "HexDoorLocateHandle-v0"
 LOCATE_DOOR_ID = "HexDoorLocateDoor-v0"
-#: Horizons (20 ms steps).  LocateHandle: 60 s.  The expert (4 cm/s search speed, 0.2 m
-#: touch-and-slide cycles) needs 35-36 s for a handle 0.5 m to its right, where it searches
-#: first; a 1500-step (30 s) horizon would cut it off every time.
-LOCATE_HANDLE_STEPS = 3000
+#: Horizons (20 ms steps).  LocateHandle: 240 s.  The expert searches right first, in
+#: touch-and-slide cycles at 4 cm/s (~1.6 cm/s on average with the touches), out to its
+#: ``search_range``, then goes back and searches left: measured 41 s for a handle 0.56 m to
+#: its right, 93 s for 1.47 m right, 149 s for 0.36 m left (after the 1.55 m right search);
+#: a handle 1.5 m to its left needs ~210 s.
+LOCATE_HANDLE_STEPS = 12000
+#: The expert's search must reach the farthest handle the env places (``handle_distance``).
+_HANDLE_SEARCH_MARGIN = 0.05  # m
 #: LocateDoor: 80 s.  The expert's three touches at 2-3 cm/s take 40-65 s (measured: third
 #: touch at 41 s for a -45 deg door, ~50 s at 20 deg, 64 s at +45 deg), so 1500 steps would
 #: cut the reference policy off.
@@ -470,7 +474,8 @@ class HexDoorLocateHandleEnv(_PhaseEnv):
     put the vertical rod inside the lever's depth band, 39-81 mm), the body at the ``home``
     height (the rod spans 0.96-1.06 m, across the 0.99-1.03 m handle band), and
     ``lateral_offset`` so that the handle axis (at ``+-(door_width/2 - 0.065)`` m from the door
-    centre on ``handle_side``) is ``handle_distance`` (default 0.1-1.5 m) from the tool,
+    centre on ``handle_side``) is ``handle_distance`` (default 0.2-1.5 m: from 0.13 m, the
+    lever's length, down the rod would start in front of the lever) from the tool,
     uniformly on the part of that range that keeps ``lateral_offset`` inside the scenario's
     [-1.5, 1.5] m.  With ``approach=("lever",)`` (default) the robot stands on the door-centre
     side of the handle, where the lever points at it, as at the expert's alignment end (the
@@ -487,12 +492,19 @@ class HexDoorLocateHandleEnv(_PhaseEnv):
     Success (``termination == "success"``, ``info["is_success"]``): the turning pose holds
     for ``success_hold_steps`` consecutive steps.  ``force_limit``, ``fall``, ``sim_unstable``
     and ``blocked`` end the episode as in ``HexDoor-v0``.  Truncation: ``max_episode_steps``
-    = 3000 (60 s; the expert needs ~36 s for a handle 0.5 m to its right, where it looks first).
+    = 12000 (240 s: the expert, searching right first, needs ~210 s for a handle 1.5 m to its
+    left; see ``LOCATE_HANDLE_STEPS``).
+
+    ## The expert on this env
+    ``expert_overrides`` holds the :class:`~policies.expert.ExpertParams` fields the expert
+    needs here (the evaluation harness and ``train/residual.py`` apply them when they
+    warm-start it): a ``search_range`` that reaches the farthest handle (the paper's door
+    needs only 0.85 m) and a matching ``locate_handle`` timeout.
 
     ## Arguments
     | argument | default | meaning |
     |---|---|---|
-    | handle_distance | (0.1, 1.5) | m, range of the handle's lateral distance from the tool |
+    | handle_distance | (0.2, 1.5) | m, range of the handle's lateral distance from the tool |
     | approach | ("lever",) | side(s) of the handle the robot starts on: "lever" and/or "neck" |
     | tool_clearance | (0.10, 0.13) | m, range of the tool tip's start distance to the door plane |
     | start_yaw_deg | (0.0, 0.0) | deg, range of the start yaw relative to the door normal |
@@ -510,7 +522,7 @@ class HexDoorLocateHandleEnv(_PhaseEnv):
     def __init__(
         self,
         *,
-        handle_distance: tuple[float, float] = (0.1, 1.5),
+        handle_distance: tuple[float, float] = (0.2, 1.5),
         approach: tuple[str, ...] = ("lever",),
         tool_clearance: tuple[float, float] = (0.10, 0.13),
         start_yaw_deg: tuple[float, float] = (0.0, 0.0),
@@ -583,6 +595,11 @@ class HexDoorLocateHandleEnv(_PhaseEnv):
         if not 0.0 <= lo <= hi:
             raise ValueError(f"handle_distance={handle_distance!r} must be (low, high) with 0 <= low <= high")
         self.handle_distance = (lo, hi)
+        horizon_s = LOCATE_HANDLE_STEPS * frame_skip * 1e-3
+        self.expert_overrides: dict[str, Any] = {
+            "search_range": hi + _HANDLE_SEARCH_MARGIN,
+            "phase_timeout": {"locate_handle": horizon_s, "open_door": 40.0, "walk_through": 90.0},
+        }
         self.approach = tuple(approach)
         if not self.approach or not set(self.approach) <= {"lever", "neck"}:
             raise ValueError(f"approach={approach!r} must name 'lever' and/or 'neck'")
@@ -972,4 +989,3 @@ def register_phase_envs() -> None:
     ):
         if env_id not in gym.registry:
             gym.register(id=env_id, entry_point=f"hexdoor_env.phase_envs:{cls}", max_episode_steps=steps)
-

@@ -31,8 +31,8 @@ machine reads top to bottom like the paper's flow chart.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Generator
-from dataclasses import dataclass, field
+from collections.abc import Callable, Generator, Mapping
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -154,6 +154,7 @@ class ExpertPolicy:
         self.time = 0.0
         self._phase_start = 0.0
         self._script: Script | None = None
+        self._script_started = False
         self._obs = np.zeros(sum(OBSERVATION_STRUCTURE.values()))
         self._steps_since_landing = 0
 
@@ -164,6 +165,9 @@ class ExpertPolicy:
         if self._script is None:
             self._script = self._run()
             self._set_phase("locate_door")
+        if not self._script_started:
+            # The first action of a fresh script: it reads the observation through self._obs.
+            self._script_started = True
             action = next(self._script)
         elif self.phase in ("done", "stopped"):
             action = np.zeros(6)
@@ -174,6 +178,49 @@ class ExpertPolicy:
                 action = np.zeros(6)
         self.time += self.step_dt
         return np.clip(action, -1.0, 1.0).astype(np.float32)
+
+    def warm_start(
+        self,
+        phase: str,
+        obs: FloatArray,
+        handover: Mapping[str, FloatArray] | None = None,
+        **param_overrides: Any,
+    ) -> None:
+        """Reset and resume the state machine at ``phase`` (for the phase environments).
+
+        ``"locate_door"`` is the expert's own start (a plain reset).  ``"locate_handle"``
+        needs ``handover`` with ``door_normal`` and ``door_point`` (odometry GCS), what
+        phases 1-2 leave behind; the robot is taken to stand aligned at the pose of ``obs``
+        (the ``aligned_start`` of Eq. 15).  ``param_overrides`` replace fields of
+        :class:`ExpertParams` for this and later episodes (e.g. ``search_range`` for a
+        handle farther away than the paper's door allows).
+        """
+        if param_overrides:
+            self.params = replace(self.params, **param_overrides)
+        self.reset()
+        if phase == "locate_door":
+            return
+        if phase != "locate_handle":
+            raise ValueError(
+                f"cannot warm-start the expert at {phase!r}; use 'locate_door' or 'locate_handle'"
+            )
+        if handover is None:
+            raise ValueError("warm-starting at 'locate_handle' needs the door plane (handover)")
+        self._obs = np.asarray(obs, dtype=np.float64)
+        self.origin = self.position
+        self.rot_o = self.rotation
+        normal = np.asarray(handover["door_normal"], dtype=np.float64)
+        normal = normal / np.linalg.norm(normal)
+        n_rcs = self.rot_o.T @ normal
+        yaw = float(np.arctan2(n_rcs[0], n_rcs[2]))  # Eqs (12)-(14), as _locate_door computes them
+        pitch = float(-np.arcsin(np.clip(n_rcs[1], -1.0, 1.0)))
+        self.door_normal = normal
+        self.door_point = np.asarray(handover["door_point"], dtype=np.float64)
+        self.door_rot = self.rot_o @ rot_y(yaw) @ rot_x(pitch)
+        self.aligned_start = self.position
+        self.estimates.update(door_normal=normal.copy(), door_yaw_deg=float(np.rad2deg(yaw)))
+        self._script = self._run(start=phase)
+        self._set_phase(phase)
 
     def predict(
         self,
@@ -353,10 +400,11 @@ class ExpertPolicy:
         self._phase_start = self.time
         self.phase_log.append((round(self.time, 6), phase))
 
-    def _run(self) -> Script:
+    def _run(self, start: str = "locate_door") -> Script:
         try:
-            yield from self._locate_door()
-            yield from self._align()
+            if start == "locate_door":
+                yield from self._locate_door()
+                yield from self._align()
             yield from self._locate_handle()
             yield from self._open_door()
             yield from self._walk_through()

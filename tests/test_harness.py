@@ -414,3 +414,18 @@ def test_expert_episode_through_the_harness(tmp_path: Path) -> None:
     assert rec["outcome"] != CRASH, rec["error"]
     assert rec["phase_timeline"][0][1] == "locate_door"
     assert _is_png(tmp_path / "episode_traces.png")
+
+
+def test_expert_warm_started_on_the_handle_phase_env() -> None:
+    """`--env HexDoorLocateHandle-v0`: the expert resumes in locate_handle and finds the handle.
+
+    Seed 1 of the paper suite puts the handle 0.56 m to the robot's right (where it searches
+    first): about 41 s of simulated time, ~10 s of wall time.
+    """
+    rec = run_episode("expert", "paper", 1, max_steps=None, env_id="HexDoorLocateHandle-v0")
+    assert rec["outcome"] == "success", rec["error"] or rec["outcome"]
+    assert rec["phase_timeline"][0][1] == "locate_handle"  # never ran locate_door or align
+    assert rec["sim_time_s"] < 60.0
+    assert rec["peak_tool_force_n"] < 100.0
+    summary = summarise([rec])
+    assert summary["success_sim_time_s"]["median"] == rec["sim_time_s"]

@@ -63,7 +63,7 @@ def test_sb3_check_env(env_id: str) -> None:
 
 def test_registration_is_idempotent_and_sets_the_horizons() -> None:
     register_phase_envs()
-    assert gym.spec(LOCATE_HANDLE_ID).max_episode_steps == LOCATE_HANDLE_STEPS == 3000
+    assert gym.spec(LOCATE_HANDLE_ID).max_episode_steps == LOCATE_HANDLE_STEPS == 12000
     assert gym.spec(LOCATE_DOOR_ID).max_episode_steps == LOCATE_DOOR_STEPS == 4000
     assert isinstance(make(LOCATE_HANDLE_ID), HexDoorLocateHandleEnv)
     assert isinstance(make(LOCATE_DOOR_ID), HexDoorLocateDoorEnv)

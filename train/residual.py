@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import os
 import pickle
-from collections.abc import Generator, Mapping
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -40,9 +40,8 @@ import yaml
 from gymnasium import spaces
 from numpy.typing import NDArray
 
-from hexdoor_env.frames import rot_x, rot_y
 from hexdoor_env.geometry import DEFAULT_GEOMETRY
-from policies.expert import ExpertParams, ExpertPolicy, _Stop
+from policies.expert import ExpertParams, ExpertPolicy
 
 __all__ = ["DEFAULT_SCALE", "ResidualExpertWrapper", "ResidualPolicy", "policy_from_env", "start_expert_at"]
 
@@ -52,7 +51,11 @@ ENV_VAR = "HEXDOOR_RESIDUAL_MODEL"
 
 
 def start_expert_at(
-    expert: ExpertPolicy, phase: str, obs: FloatArray, handover: Mapping[str, FloatArray] | None = None
+    expert: ExpertPolicy,
+    phase: str,
+    obs: FloatArray,
+    handover: Mapping[str, FloatArray] | None = None,
+    **overrides: Any,
 ) -> None:
     """Reset ``expert`` so that its next ``act`` runs the state machine from ``phase``.
 
@@ -61,50 +64,9 @@ def start_expert_at(
     phases 1-2 leave behind; the robot is taken to stand aligned at the current pose
     (``aligned_start``), as after Eq. (15).
 
-    Note:
-        This drives the expert's phase generators (``_locate_handle`` ...) directly; a
-        public warm-start hook in ``policies/expert.py`` would make it independent of them.
+    A thin alias of :meth:`ExpertPolicy.warm_start`.
     """
-    expert.reset()
-    if phase == "locate_door":
-        return
-    if phase != "locate_handle":
-        raise ValueError(f"cannot warm-start the expert at {phase!r}; use 'locate_door' or 'locate_handle'")
-    if handover is None:
-        raise ValueError("warm-starting at 'locate_handle' needs the door plane (handover)")
-    expert._obs = np.asarray(obs, dtype=np.float64)
-    expert.origin = expert.position
-    expert.rot_o = expert.rotation
-    normal = np.asarray(handover["door_normal"], dtype=np.float64)
-    normal = normal / np.linalg.norm(normal)
-    n_rcs = expert.rot_o.T @ normal
-    yaw = float(np.arctan2(n_rcs[0], n_rcs[2]))  # Eqs (12)-(14), as the expert computes them
-    pitch = float(-np.arcsin(np.clip(n_rcs[1], -1.0, 1.0)))
-    expert.door_normal = normal
-    expert.door_point = np.asarray(handover["door_point"], dtype=np.float64)
-    expert.door_rot = expert.rot_o @ rot_y(yaw) @ rot_x(pitch)
-    expert.aligned_start = expert.position
-    expert.estimates.update(door_normal=normal.copy(), door_yaw_deg=float(np.rad2deg(yaw)))
-
-    def script() -> Generator[FloatArray, FloatArray, None]:
-        yield np.zeros(6)  # consumed here by next(): act() then send()s the first observation
-        try:
-            yield from expert._locate_handle()
-            yield from expert._open_door()
-            yield from expert._walk_through()
-            expert._set_phase("done")
-        except _Stop as stop:  # the expert's own safe stop, as in ExpertPolicy._run
-            expert.stop_requested = True
-            expert.stop_reason = stop.reason
-            expert.estimates["failed_phase"] = expert.phase
-            expert._set_phase("stopped")
-        while True:
-            yield np.zeros(6)
-
-    gen = script()
-    next(gen)
-    expert._script = gen
-    expert._set_phase("locate_handle")
+    expert.warm_start(phase, obs, handover, **overrides)
 
 
 class ResidualExpertWrapper(gym.Wrapper[FloatArray, NDArray[np.float32], FloatArray, NDArray[np.float32]]):
@@ -162,7 +124,8 @@ class ResidualExpertWrapper(gym.Wrapper[FloatArray, NDArray[np.float32], FloatAr
         handover = None
         if self.start_phase != "locate_door":
             handover = self.env.unwrapped.expert_handover()  # type: ignore[attr-defined]
-        start_expert_at(self.expert, self.start_phase, obs, handover)
+        overrides = dict(getattr(self.env.unwrapped, "expert_overrides", None) or {})
+        start_expert_at(self.expert, self.start_phase, obs, handover, **overrides)
         self._expert_action = np.asarray(self.expert.act(obs), dtype=np.float64)
         info["expert_phase"] = self.expert.phase
         info["expert_action"] = self._expert_action.copy()
@@ -238,6 +201,12 @@ class ResidualPolicy:
     def reset(self) -> None:
         """Start a new episode."""
         self.expert.reset()
+
+    def warm_start(
+        self, phase: str, obs: NDArray[Any], handover: Mapping[str, FloatArray] | None, **overrides: Any
+    ) -> None:
+        """Resume the expert in ``phase`` (a phase env's start): :meth:`ExpertPolicy.warm_start`."""
+        self.expert.warm_start(phase, np.asarray(obs, dtype=np.float64), handover, **overrides)
 
     def act(self, obs: NDArray[Any]) -> NDArray[np.float64]:
         """The corrected expert action for one observation."""
