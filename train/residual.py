@@ -212,6 +212,10 @@ class ResidualPolicy:
         """The corrected expert action for one observation."""
         obs = np.asarray(obs, dtype=np.float64)
         proposal = self.expert.act(obs).astype(np.float64)
+        return self._corrected(obs, proposal)
+
+    def _corrected(self, obs: FloatArray, proposal: FloatArray) -> NDArray[np.float64]:
+        """``clip(proposal + scale * correction(obs, proposal))``, as in training."""
         agent_obs = np.concatenate([obs, proposal]) if self.observe_expert_action else obs
         batch = agent_obs[None, :]
         if self.vecnormalize is not None:
