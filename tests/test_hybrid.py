@@ -83,8 +83,9 @@ def test_pure_expert_outside_the_phase_and_corrected_inside(tmp_path: Path) -> N
     # In the learned phase the untrained model's correction changes the action.
     env = gym.make("HexDoorLocateHandle-v0")
     obs, _ = env.reset(seed=5)
-    hybrid.warm_start("locate_handle", obs, env.unwrapped.expert_handover())
-    reference.warm_start("locate_handle", obs, env.unwrapped.expert_handover())
+    handover = env.unwrapped.expert_handover()  # type: ignore[attr-defined]
+    hybrid.warm_start("locate_handle", obs, handover)
+    reference.warm_start("locate_handle", obs, handover)
     differ = 0
     for _ in range(10):
         action = hybrid.act(obs)
