@@ -55,7 +55,15 @@ def test_overrides_schedules_and_errors() -> None:
     schedule = _algo_kwargs(entry)["learning_rate"]
     assert schedule(1.0) == pytest.approx(1e-3) and schedule(0.5) == pytest.approx(5e-4)
     assert parse_assignments(["a=1", "b=lin_3e-4", "c=[1, 2]", "d=true"]) == {
-        "a": 1, "b": "lin_3e-4", "c": [1, 2], "d": True,
+        "a": 1,
+        "b": "lin_3e-4",
+        "c": [1, 2],
+        "d": True,
+    }
+    # YAML 1.1 reads "5e-5" (no dot) as a string; SB3 would then reject the learning rate.
+    assert parse_assignments(["learning_rate=5e-5", "ent_coef=auto"]) == {
+        "learning_rate": 5e-5,
+        "ent_coef": "auto",
     }
     with pytest.raises(ValueError, match="key=value"):
         parse_assignments(["oops"])

@@ -157,11 +157,21 @@ def _algo_kwargs(entry: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def _parse_value(text: str) -> Any:
-    """A ``key=value`` value: YAML scalars (numbers, bools, lists, mappings) or the plain string."""
+    """A ``key=value`` value: YAML scalars (numbers, bools, lists, mappings) or the plain string.
+
+    A number Python reads as a float is a float, also where YAML 1.1 would keep a string
+    (``5e-5`` without a dot).
+    """
     try:
-        return yaml.safe_load(text)
+        parsed = yaml.safe_load(text)
     except yaml.YAMLError:
         return text
+    if isinstance(parsed, str):
+        try:
+            return float(parsed)
+        except ValueError:
+            return parsed
+    return parsed
 
 
 def parse_assignments(items: Sequence[str] | None) -> dict[str, Any]:
