@@ -19,10 +19,11 @@ Run ``python -m bench.bench_env [--json PATH] [--seconds S]``.  In one process, 
    the project's goal is 0.8) are reported;
 3. **profile**: one more pass of each stream with timers wrapped around ``mujoco.mj_step``, the control
    layer (``controller.plan`` and inside it the Eq. 7 rollout, the gait and the batched IK; the touch
-   reflex ``controller.stop_body``), the observation ``_get_obs`` (and inside it Eq. 5,
-   ``body_pose_from_stance``) and the info ``_get_info``: microseconds per env step and share of
-   ``env.step``; "rest" is the per-tick loop of ``step`` itself, the failure checks, the reward and the
-   Gymnasium wrappers;
+   reflex ``controller.stop_body``), the observation ``_get_obs`` (and inside it Eq. 5, the env's
+   ``StanceEstimator.estimate``) and the info ``_get_info``: microseconds per env step and share of
+   ``env.step``; "rest" is the per-tick loop of ``step`` itself (shown on its own, without the
+   ``mj_step`` calls but with the profiler's wrappers around them), the failure checks, the reward and
+   the Gymnasium wrappers;
 4. **vector envs**: Stable-Baselines3 ``DummyVecEnv`` with one env against ``SubprocVecEnv`` with two
    worker processes (on every core the process may use, not pinned), random actions, env steps/s each
    and the speed-up, repeats interleaved.  Two workers can only run in parallel on two idle cores: on a
@@ -231,6 +232,9 @@ def _patched(targets: Sequence[tuple[object, str, str]], timers: _Timers) -> Ite
                 delattr(obj, attr)  # an instance attribute shadowing the class's method
 
 
+_TICK_LOOP = "rest/tick loop without mj_step"
+
+
 def profile_run(case: EnvCase, steps: int) -> dict[str, Any]:
     """Where one env step's time goes (us per env step and share of ``env.step``), for one case."""
     from hexdoor_env import door_env, kinematics
@@ -240,6 +244,13 @@ def profile_run(case: EnvCase, steps: int) -> dict[str, Any]:
     controller = unwrapped.controller
     rng = case.start()
     timers = _Timers()
+    estimator = getattr(unwrapped, "_estimator", None)
+    eq5_label = "_get_obs/body_pose (Eq. 5)"
+    eq5 = (
+        (estimator, "estimate", eq5_label)
+        if estimator
+        else (door_env.kinematics, "body_pose_from_stance", eq5_label)
+    )
     # (object, attribute, label); "a/b" is part of "a".
     targets: list[tuple[object, str, str]] = [
         (mujoco, "mj_step", "mj_step"),
@@ -250,8 +261,11 @@ def profile_run(case: EnvCase, steps: int) -> dict[str, Any]:
         (kinematics, "inverse_kinematics_batch", "controller.plan/inverse_kinematics_batch (+ stop_body)"),
         (controller, "stop_body", "controller.stop_body"),
         (unwrapped, "_get_obs", "_get_obs"),
-        (door_env.kinematics, "body_pose_from_stance", "_get_obs/body_pose_from_stance"),
+        # Eq. 5: the env's warm-started StanceEstimator, or body_pose_from_stance in older envs
+        eq5,
         (unwrapped, "_get_info", "_get_info"),
+        # the per-tick loop around mj_step (reported without mj_step, inside "rest")
+        (unwrapped, "_run_ticks", _TICK_LOOP),
     ]
     step_wall = 0.0
     resets = 0
@@ -267,23 +281,27 @@ def profile_run(case: EnvCase, steps: int) -> dict[str, Any]:
                 env.reset(options=case.reset_options())
                 timers.seconds, timers.calls = saved
                 resets += 1
-    top = [label for label in labels if "/" not in label]
-    parts: dict[str, dict[str, float]] = {}
-    for label in labels:
-        seconds = timers.seconds[label]
-        parts[label] = {
+
+    def part(seconds: float, calls: int) -> dict[str, float]:
+        return {
             "us_per_env_step": 1e6 * seconds / steps,
             "fraction_of_step": seconds / step_wall,
-            "calls_per_env_step": timers.calls[label] / steps,
-            "us_per_call": 1e6 * seconds / max(timers.calls[label], 1),
+            "calls_per_env_step": calls / steps,
+            "us_per_call": 1e6 * seconds / max(calls, 1),
         }
-    rest = step_wall - sum(timers.seconds[label] for label in top)
-    parts["rest"] = {
-        "us_per_env_step": 1e6 * rest / steps,
-        "fraction_of_step": rest / step_wall,
-        "calls_per_env_step": 1.0,
-        "us_per_call": 1e6 * rest / steps,
-    }
+
+    # The tick loop contains the mj_step calls and the touch reflex: only its own time counts,
+    # shown under "rest".
+    loop = [label for label in labels if label == _TICK_LOOP]
+    for label in loop:
+        timers.seconds[label] -= timers.seconds.get("mj_step", 0.0)
+        timers.seconds[label] -= timers.seconds.get("controller.stop_body", 0.0)
+    labels = [label for label in labels if label != _TICK_LOOP]
+    top = [label for label in labels if "/" not in label]
+    parts = {label: part(timers.seconds[label], timers.calls[label]) for label in labels}
+    parts["rest"] = part(step_wall - sum(timers.seconds[label] for label in top), steps)
+    for label in loop:
+        parts[label] = part(timers.seconds[label], timers.calls[label])
     overhead = step_wall - timers.seconds.get("mj_step", 0.0)
     return {
         "steps": steps,

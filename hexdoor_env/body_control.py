@@ -17,6 +17,7 @@ coincides with the RCS at the start of the task (point O).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -80,21 +81,86 @@ class MassDamperParams:
         return self.moment_scale / self.rot_damping
 
 
+# Maps a 3-vector w to its cross-product matrix [w]x, flattened row-major: [w]x = (w @ _SKEW).reshape(3, 3).
+_SKEW = np.zeros((3, 9))
+_SKEW[2, 1] = _SKEW[1, 6] = _SKEW[0, 5] = -1.0
+_SKEW[1, 2] = _SKEW[2, 3] = _SKEW[0, 7] = 1.0
+_TINY = 1e-300  # only a zero vector reaches it, and then its factor multiplies zeros
+
+
 def rotation_vectors_to_matrices(vectors: FloatArray) -> FloatArray:
-    """Rodrigues' formula for rows of rotation vectors, shape (n, 3) -> (n, 3, 3)."""
-    vectors = np.asarray(vectors, dtype=np.float64)
-    angle = np.linalg.norm(vectors, axis=1)
-    safe = np.where(angle > 1e-12, angle, 1.0)
-    axis = vectors / safe[:, None]
-    # Second-order series below 1e-12 rad keeps the result exact to rounding.
-    sin_term = np.where(angle > 1e-12, np.sin(angle), angle)
-    cos_term = np.where(angle > 1e-12, 1.0 - np.cos(angle), 0.5 * angle**2)
-    k = np.zeros((len(vectors), 3, 3))
-    k[:, 0, 1], k[:, 0, 2] = -axis[:, 2], axis[:, 1]
-    k[:, 1, 0], k[:, 1, 2] = axis[:, 2], -axis[:, 0]
-    k[:, 2, 0], k[:, 2, 1] = -axis[:, 1], axis[:, 0]
-    eye = np.broadcast_to(np.eye(3), k.shape)
-    return eye + sin_term[:, None, None] * k + cos_term[:, None, None] * (k @ k)
+    """Rodrigues' formula for rows of rotation vectors, shape (n, 3) -> (n, 3, 3).
+
+    ``R = I + sin(t) [a]x + (1 - cos t) [a]x^2`` for the angle ``t = |v|`` about the axis
+    ``a = v / t``, evaluated in its quaternion form
+    ``R = cos(t) I + 2 cos(t/2) [q]x + 2 q q^T`` with ``q = sin(t/2) a`` (``q = v sin(t/2) / t``):
+    no cancellation at small angles, no special case at zero, and a third of the array
+    operations (the ticks of one step make tiny arrays, so the count of operations is the cost).
+    """
+    v = np.asarray(vectors, dtype=np.float64)
+    if v.shape == (1, 3):
+        return np.array(rotation_vector_rows(*v[0].tolist())).reshape(1, 3, 3)
+    angle = np.sqrt(np.einsum("ij,ij->i", v, v))
+    half = 0.5 * angle
+    q = v * (np.sin(half) / np.maximum(angle, _TINY))[:, None]
+    q2 = q + q
+    rot = q2[:, :, None] @ q[:, None, :]  # 2 q q^T (matmul is the fastest outer product here)
+    rot += ((np.cos(half)[:, None] * q2) @ _SKEW).reshape(-1, 3, 3)
+    rot.reshape(-1, 9)[:, ::4] += np.cos(angle)[:, None]  # the diagonals, through a view
+    return rot
+
+
+def rotation_vector_rows(
+    x: float, y: float, z: float
+) -> tuple[float, float, float, float, float, float, float, float, float]:
+    """:func:`rotation_vectors_to_matrices` of one vector, as a row-major 9-tuple of Python floats.
+
+    On a single 3x3 numpy's per-call overhead would be the whole cost.
+    """
+    angle = math.sqrt(x * x + y * y + z * z)
+    half = 0.5 * angle
+    k = math.sin(half) / max(angle, _TINY)
+    qx, qy, qz = k * x, k * y, k * z
+    ax, ay, az = qx + qx, qy + qy, qz + qz  # 2 q
+    c = math.cos(half)
+    wx, wy, wz = c * ax, c * ay, c * az  # 2 cos(t/2) q
+    d = math.cos(angle)
+    return (
+        ax * qx + d,
+        ax * qy - wz,
+        ax * qz + wy,
+        ay * qx + wz,
+        ay * qy + d,
+        ay * qz - wx,
+        az * qx - wy,
+        az * qy + wx,
+        az * qz + d,
+    )
+
+
+@dataclass(frozen=True)
+class _RolloutTable:
+    """The per-tick coefficients of :meth:`MassDamper.rollout`'s closed form, for one tick count."""
+
+    decay: FloatArray  # (ticks, 6) a^k, k = 1..ticks
+    rise: FloatArray  # (ticks, 6) 1 - a^k
+    decay_sum_dt: FloatArray  # (ticks, 6) dt (a + ... + a^k)
+    ticks_dt: FloatArray  # (ticks, 1) k dt
+    inv_damping: FloatArray  # (6,) 1 / C
+    poses: FloatArray  # (ticks, 4, 4) identities, to copy
+
+    @classmethod
+    def build(cls, params: MassDamperParams, ticks: int) -> _RolloutTable:
+        a = 1.0 - params.damping_diag * params.dt / params.mass_diag
+        decay = a ** np.arange(1, ticks + 1)[:, None]
+        return cls(
+            decay=decay,
+            rise=1.0 - decay,
+            decay_sum_dt=params.dt * np.cumsum(decay, axis=0),
+            ticks_dt=params.dt * np.arange(1, ticks + 1, dtype=np.float64)[:, None],
+            inv_damping=1.0 / params.damping_diag,
+            poses=np.broadcast_to(np.eye(4), (ticks, 4, 4)).copy(),
+        )
 
 
 class MassDamper:
@@ -104,6 +170,8 @@ class MassDamper:
         self.params = params or MassDamperParams()
         self._inv_mass = 1.0 / self.params.mass_diag
         self._damping = self.params.damping_diag
+        self._scale = self.params.scale
+        self._tables: dict[int, _RolloutTable] = {}
         self.reset(np.eye(4))
 
     def reset(self, pose: FloatArray) -> None:
@@ -113,32 +181,63 @@ class MassDamper:
 
     def wrench_gcs(self, action: FloatArray) -> FloatArray:
         """Virtual wrench in the GCS from a normalised action in RCS axes."""
-        wrench_rcs = np.asarray(action, dtype=np.float64) * self.params.scale
-        rot = self.pose[:3, :3]
-        return np.concatenate([rot @ wrench_rcs[:3], rot @ wrench_rcs[3:]])
+        wrench_rcs = np.asarray(action, dtype=np.float64) * self._scale
+        # Both halves at once: the rows of w @ R^T are R f and R m.
+        return (wrench_rcs.reshape(2, 3) @ self.pose[:3, :3].T).ravel()
+
+    def literal_rollout(self, action: FloatArray, ticks: int) -> tuple[FloatArray, FloatArray]:
+        """Eq. (7) stepped literally, tick by tick: the reference for :meth:`rollout`.
+
+        Returns ``(displacements, velocities)``, both (ticks, 6): the body's
+        displacement since the start of the call (translation, rotation vector) and
+        its velocity at each tick.
+        """
+        dt = self.params.dt
+        force = self.wrench_gcs(action)
+        velocities = np.empty((ticks, 6))
+        v = self.velocity
+        for k in range(ticks):  # Eq. (7), literally
+            v = v + (force - self._damping * v) * self._inv_mass * dt
+            velocities[k] = v
+        return np.cumsum(velocities * dt, axis=0), velocities
 
     def rollout(self, action: FloatArray, ticks: int) -> tuple[FloatArray, FloatArray]:
         """Integrate ``ticks`` control periods under a constant action.
 
         The wrench is rotated into the GCS once, with the orientation at the
         start of the call (a 20 ms step turns the body by at most 0.3 deg).
+        With the wrench constant, Eq. (7) is a linear recurrence per axis,
+        ``v_k = a v_{k-1} + (1 - a) F / C`` with ``a = 1 - C dt / M``, so its ticks
+        have a closed form (:meth:`literal_rollout` steps it; they agree to rounding)::
+
+            v_k = a^k v_0 + (1 - a^k) F / C
+            S_k - S_0 = dt sum_{j=1..k} v_j = dt A_k (v_0 - F / C) + k dt F / C,
+            A_k = a + a^2 + ... + a^k
 
         Returns:
             ``(poses, velocities)`` of every tick, shapes (ticks, 4, 4) and
             (ticks, 6).  The state is *not* advanced: call :meth:`commit`.
         """
-        dt = self.params.dt
-        force = self.wrench_gcs(action)
-        velocities = np.empty((ticks, 6))
-        v = self.velocity
-        for k in range(ticks):  # Eq. (7), literally; 6-vectors, so cheap
-            v = v + (force - self._damping * v) * self._inv_mass * dt
-            velocities[k] = v
-        displacement = np.cumsum(velocities * dt, axis=0)
-        poses = np.broadcast_to(np.eye(4), (ticks, 4, 4)).copy()
+        table = self._table(ticks)
+        v0 = self.velocity
+        v_inf = self.wrench_gcs(action) * table.inv_damping
+        velocities = table.decay * v0 + table.rise * v_inf
+        displacement = table.decay_sum_dt * (v0 - v_inf) + table.ticks_dt * v_inf
+        poses = table.poses.copy()
         poses[:, :3, 3] = self.pose[:3, 3] + displacement[:, :3]
-        poses[:, :3, :3] = rotation_vectors_to_matrices(displacement[:, 3:]) @ self.pose[:3, :3]
+        turn = displacement[:, 3:]
+        if np.count_nonzero(turn):
+            poses[:, :3, :3] = rotation_vectors_to_matrices(turn) @ self.pose[:3, :3]
+        else:  # a body that does not turn (a translation-only command): Exp(0) R = R
+            poses[:, :3, :3] = self.pose[:3, :3]
         return poses, velocities
+
+    def _table(self, ticks: int) -> _RolloutTable:
+        table = self._tables.get(ticks)
+        if table is None:
+            table = _RolloutTable.build(self.params, ticks)
+            self._tables[ticks] = table
+        return table
 
     def commit(self, pose: FloatArray, velocity: FloatArray) -> None:
         """Adopt a pose and velocity (the last tick actually executed)."""

@@ -59,6 +59,9 @@ class BodyController:
         self.body = MassDamper(mass_damper)
         self.gait = TripodGait(geometry, gait)
         self.dt = self.body.params.dt
+        # Built once: RobotGeometry builds these arrays on every access.
+        self._stroke_min = geometry.stroke_min
+        self._stroke_max = geometry.stroke_max
         self.reset()
 
     def reset(self) -> None:
@@ -74,7 +77,7 @@ class BodyController:
         poses, velocities = self.body.rollout(action, ticks)
         feet, stance = self.gait.plan(self.body.pose, self.body.velocity, ticks, self.dt, hold=in_contact)
         lengths, ok = kinematics.inverse_kinematics_batch(poses, feet, geometry=self.geometry)
-        limited = not bool(ok.all())
+        limited = np.count_nonzero(ok) != len(ok)
         if limited:
             # Hold the body at the last reachable tick; if even the first tick is out of reach,
             # hold the pose of the previous step (reachable by construction).
@@ -86,10 +89,14 @@ class BodyController:
             if not ok.all():
                 # A swing target itself is out of reach (should not happen with sane gait
                 # parameters): clamp the set-points to the strokes rather than send garbage.
-                lengths = np.clip(lengths, self.geometry.stroke_min, self.geometry.stroke_max)
+                lengths = self._clip_to_strokes(lengths)
         self.body.commit(poses[-1], velocities[-1])
         self.gait.advance(ticks, self.dt)
         return StepPlan(lengths=lengths, poses=poses, feet=feet, stance=stance, workspace_limited=limited)
+
+    def _clip_to_strokes(self, lengths: FloatArray) -> FloatArray:
+        """``np.clip`` to the strokes (as np.clip computes it, at a fraction of its overhead)."""
+        return np.minimum(np.maximum(lengths, self._stroke_min), self._stroke_max)
 
     def stop_body(self, plan: StepPlan, tick: int) -> None:
         """Hold the body at the pose of ``tick`` for the rest of the step (a touch reflex).
@@ -101,8 +108,14 @@ class BodyController:
         hold = plan.poses[tick].copy()
         plan.poses[tick + 1 :] = hold
         if tick + 1 < len(plan.poses):
-            lengths, _ = kinematics.inverse_kinematics_batch(
-                plan.poses[tick + 1 :], plan.feet[tick + 1 :], geometry=self.geometry
-            )
-            plan.lengths[tick + 1 :] = np.clip(lengths, self.geometry.stroke_min, self.geometry.stroke_max)
+            if np.count_nonzero(plan.stance[tick]) == len(plan.stance[tick]):
+                # No foot in the air: the feet stay where they are at this tick, so the IK of
+                # every later tick is this tick's (same pose, same feet; clipping it again is
+                # a no-op if it was clipped already).
+                lengths = plan.lengths[tick]
+            else:
+                lengths, _ = kinematics.inverse_kinematics_batch(
+                    plan.poses[tick + 1 :], plan.feet[tick + 1 :], geometry=self.geometry
+                )
+            plan.lengths[tick + 1 :] = self._clip_to_strokes(lengths)
         self.body.commit(hold, np.zeros(6))

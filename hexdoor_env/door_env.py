@@ -16,8 +16,8 @@ from numpy.typing import NDArray
 from hexdoor_env import constants as C
 from hexdoor_env import frames, kinematics
 from hexdoor_env.body_control import MassDamperParams
-from hexdoor_env.controller import BodyController
-from hexdoor_env.ft_sensor import FTSensorModel, contact_wrench
+from hexdoor_env.controller import BodyController, StepPlan
+from hexdoor_env.ft_sensor import GRAVITY, FTSensorModel
 from hexdoor_env.gait import GaitParams
 from hexdoor_env.geometry import DEFAULT_GEOMETRY, RobotGeometry
 from hexdoor_env.physics import HexdoorPhysics
@@ -38,8 +38,10 @@ OBSERVATION_STRUCTURE: dict[str, int] = {
 }
 OBSERVATION_SIZE = sum(OBSERVATION_STRUCTURE.values())
 
-_GRAVITY_WORLD = np.array([0.0, 0.0, -9.81])
+_GRAVITY_WORLD_Z = -9.81  # m/s^2, the world's gravity is (0, 0, -9.81)
+_Force = tuple[float, float, float]  # a force 3-vector as Python floats
 _SETTLE_TICKS = 300  # 0.3 s of standing before the episode starts
+_FALL_TILT = math.radians(30.0)  # rad, a body tilted further has fallen
 # The legs do not lift for this many steps after a touch reflex: a tool that just tapped a
 # surface is likely to tap again, and unloading a tripod shifts the body by a millimetre.
 _GAIT_TOUCH_COOLDOWN_STEPS = 15
@@ -229,9 +231,12 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
         self.physics: HexdoorPhysics | None = None
         self.scenario = Scenario()
         self._sensor_model = FTSensorModel()
+        self._readout = _SensorReadout(self._sensor_model)
         self._sensor_rng = np.random.default_rng(0)
         self._last_wrench = np.zeros(6)
         self._saturated = False
+        self._estimator = kinematics.StanceEstimator(geometry)  # Eq. 5, warm-started tick to tick
+        self._scenario_cache: tuple[Scenario | None, dict[str, Any]] = (None, {})
 
     # ------------------------------------------------------------------
     # Gymnasium API
@@ -261,6 +266,7 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
         self._prev_goal_distance = self._goal_distance()
         self._stance_legs: tuple[int, ...] = (1, 2, 3, 4, 5, 6)
         self._warnings_at_start = self._warning_count()
+        self._estimator.reset()
         obs = self._get_obs(step_peak_force=0.0)
         info = self._get_info(reward_terms=dict.fromkeys(self._reward_names(), 0.0), limited=False)
         if self.render_mode == "human":
@@ -273,58 +279,81 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
         act = self._check_action(action)
         if self._declared_blocked:
             return self._finish_blocked()
+        fx, fy, fz = self._last_wrench[:3].tolist()
         in_contact = (
-            float(np.linalg.norm(self._last_wrench[:3])) > self.gait_contact_force
+            math.sqrt(fx * fx + fy * fy + fz * fz) > self.gait_contact_force
             or self._steps - self._last_touch_step <= _GAIT_TOUCH_COOLDOWN_STEPS
         )
         plan = self.controller.plan(act, self.frame_skip, in_contact=in_contact)
-        model, data = physics.model, physics.data
-        reason: str | None = None
-        ctrl = data.ctrl
-        ids = physics.actuator_ids
-        sensordata = data.sensordata
-        adr = physics.ft_force_adr
-        # Cheap per-tick screen: |F_env| <= |raw| + tool weight, so only readings near the
-        # limit pay for the exact gravity-compensated norm.
-        screen = self.force_limit - physics.tool_mass * 9.81
-        raw_peak = np.zeros(3)
-        raw_peak_norm = -1.0
-        fx0, fy0, fz0 = sensordata[adr : adr + 3].tolist()
-        rise_limit = self.touch_force_rise if self.touch_force_rise is not None else math.inf
-        touched = False
-        for k in range(self.frame_skip):
-            ctrl[ids] = plan.lengths[k].ravel()
-            mujoco.mj_step(model, data)
-            fx, fy, fz = sensordata[adr : adr + 3].tolist()
-            norm = math.sqrt(fx * fx + fy * fy + fz * fz)
-            if norm > raw_peak_norm:
-                raw_peak_norm = norm
-                raw_peak[:] = (fx, fy, fz)
-            if norm > screen and self._true_tool_force() > self.force_limit:
-                reason = "force_limit"
-                break
-            if not touched and math.sqrt((fx - fx0) ** 2 + (fy - fy0) ** 2 + (fz - fz0) ** 2) > rise_limit:
-                # Touch reflex: the onboard controller ends the motion segment on a force pulse.
-                touched = True
-                self._last_touch_step = self._steps
-                self.controller.stop_body(plan, k)
+        reason, raw_peak, touched = self._run_ticks(physics, plan)
         step_peak = self._true_tool_force(raw_peak)
         self._steps += 1
         self._stance_legs = self.controller.gait.stance_legs()
         self._peak_force = max(self._peak_force, step_peak)
-        reason = reason or self._check_failure()
+        loop_gap = physics.loop_gap()
+        reason = reason or self._check_failure(loop_gap)
         unstable = reason == "sim_unstable"
         if unstable:
             self._make_state_finite()
+            loop_gap = physics.loop_gap()
         if reason is None and self._is_success():
             reason = "success"
         self._terminated_reason = reason
         terms = self._reward_terms(step_peak, success=reason == "success")
         obs = self._get_obs(step_peak_force=step_peak)
-        info = self._get_info(reward_terms=terms, limited=plan.workspace_limited, touched=touched)
+        info = self._get_info(
+            reward_terms=terms, limited=plan.workspace_limited, touched=touched, loop_gap=loop_gap
+        )
         if self.render_mode == "human":
             self.render()
         return obs, float(sum(terms.values())), reason is not None, False, info
+
+    def _run_ticks(self, physics: HexdoorPhysics, plan: StepPlan) -> tuple[str | None, _Force, bool]:
+        """Send the plan's set-points tick by tick and watch the tool force.
+
+        Returns the termination reason (``"force_limit"`` or None), the raw force reading of
+        largest norm and whether the touch reflex fired.  This loop runs at 1 kHz next to
+        ``mj_step``: it works on Python floats and hoists every look-up out of the loop.
+        """
+        model, data, views = physics.model, physics.data, physics.views
+        mj_step = mujoco.mj_step  # looked up per call, so that a profiler's wrapper is seen
+        # Per tick, CPython's memoryview copy and item reads cost half of numpy's indexing
+        # machinery, which every mj_step evicts from the caches.  (A non-contiguous actuator
+        # set keeps numpy: the loop's `ctrl[actuators] = rows[a:b]` suits both.)
+        actuators = physics.actuators
+        direct = isinstance(actuators, slice)
+        ctrl: Any = views.ctrl.data if direct else views.ctrl  # .data: the array's memoryview
+        sensors = views.sensordata.data
+        f0 = physics.ft_force_adr
+        # Cheap per-tick screen: |F_env| <= |raw| + tool weight, so only readings near the
+        # limit pay for the exact gravity-compensated norm.
+        screen = self.force_limit - physics.tool_mass * 9.81
+        rise_limit = self.touch_force_rise if self.touch_force_rise is not None else math.inf
+        ticks = len(plan.lengths)
+        width = plan.lengths[0].size  # set-points per tick, in actuator order
+        rows: Any = _flat_setpoints(plan, direct)
+        raw_peak: _Force = (0.0, 0.0, 0.0)
+        raw_peak_norm = -1.0
+        fx0, fy0, fz0 = sensors[f0], sensors[f0 + 1], sensors[f0 + 2]
+        touched = False
+        for k in range(ticks):
+            ctrl[actuators] = rows[k * width : (k + 1) * width]
+            mj_step(model, data)
+            fx, fy, fz = sensors[f0], sensors[f0 + 1], sensors[f0 + 2]
+            norm = math.sqrt(fx * fx + fy * fy + fz * fz)
+            if norm > raw_peak_norm:
+                raw_peak_norm = norm
+                raw_peak = (fx, fy, fz)
+            if norm > screen and self._true_tool_force() > self.force_limit:
+                return "force_limit", raw_peak, touched
+            dx, dy, dz = fx - fx0, fy - fy0, fz - fz0
+            if not touched and math.sqrt(dx * dx + dy * dy + dz * dz) > rise_limit:
+                # Touch reflex: the onboard controller ends the motion segment on a force pulse.
+                touched = True
+                self._last_touch_step = self._steps
+                self.controller.stop_body(plan, k)
+                rows = _flat_setpoints(plan, direct)  # re-planned from tick k + 1 on
+        return None, raw_peak, touched
 
     def declare_blocked(self) -> None:
         """The policy's deliberate safe stop ("the door is blocked"); ends the episode at the next step."""
@@ -400,38 +429,45 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
         arr = np.asarray(action, dtype=np.float64)
         if arr.shape != (6,):
             raise ValueError(f"action must have shape (6,), got {arr.shape}")
-        if not np.all(np.isfinite(arr)):
-            raise ValueError(f"action must be finite, got {arr.tolist()}")
-        return np.clip(arr, -1.0, 1.0)
+        values = arr.tolist()
+        if not all(map(math.isfinite, values)):
+            raise ValueError(f"action must be finite, got {values}")
+        return np.array([min(max(v, -1.0), 1.0) for v in values])  # np.clip, in Python floats
 
-    def _true_tool_force(self, raw: FloatArray | None = None) -> float:
+    def _true_tool_force(self, raw: _Force | None = None) -> float:
         """Ground-truth magnitude of the environment's force on the tool (N).
 
         ``raw`` is a raw force-sensor reading (default: the current one); the tool's
-        weight is removed with the true sensor orientation.
+        weight is removed with the true sensor orientation.  Python floats: it runs on
+        3-vectors, some ticks at 1 kHz.
         """
         physics = self._physics()
+        views = physics.views
         if raw is None:
             a = physics.ft_force_adr
-            raw = physics.data.sensordata[a : a + 3]
-        rot = physics.data.site_xmat[physics.ft_site_id].reshape(3, 3)
-        weight = physics.tool_mass * (rot.T @ _GRAVITY_WORLD)
-        return float(np.linalg.norm(-raw - weight))
+            raw = views.sensordata[a : a + 3].tolist()
+        fx, fy, fz = raw
+        # weight = m R^T g with g = (0, 0, -g) in the world: m (-g) times R's last row.
+        r = views.site_xmat[physics.ft_site_id].tolist()
+        m, g = physics.tool_mass, _GRAVITY_WORLD_Z
+        ex = -fx - m * (r[6] * g)
+        ey = -fy - m * (r[7] * g)
+        ez = -fz - m * (r[8] * g)
+        return math.sqrt(ex * ex + ey * ey + ez * ez)
 
     def _warning_count(self) -> int:
-        return int(self._physics().data.warning.number.sum())
+        return sum(self._physics().views.warning_number.tolist())
 
-    def _check_failure(self) -> str | None:
+    def _check_failure(self, loop_gap: float | None = None) -> str | None:
+        """The failure terminations; ``loop_gap`` is :meth:`HexdoorPhysics.loop_gap` if known."""
         physics = self._physics()
-        data = physics.data
         if (
             self._warning_count() > self._warnings_at_start
-            or not np.all(np.isfinite(data.qpos))
-            or not np.all(np.isfinite(data.qvel))
-            or physics.loop_gap() > 5e-3
+            or not physics.state_is_finite()
+            or (physics.loop_gap() if loop_gap is None else loop_gap) > 5e-3
         ):
             return "sim_unstable"
-        if physics.body_height() < 0.30 or physics.body_tilt() > np.deg2rad(30.0):
+        if physics.body_height() < 0.30 or physics.body_tilt() > _FALL_TILT:
             return "fall"
         return None
 
@@ -442,14 +478,13 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
 
     def _is_success(self) -> bool:
         physics = self._physics()
-        x_body = physics.data.qpos[physics.root_qpos]
+        x_body = physics.views.qpos[physics.root_qpos]
         return bool(x_body > WALL_THICKNESS and np.all(physics.feet_world()[:, 0] > WALL_THICKNESS))
 
     def _goal_distance(self) -> float:
         physics = self._physics()
-        body = physics.data.qpos[physics.root_qpos : physics.root_qpos + 2]
-        goal = np.array([WALL_THICKNESS + 1.0, 0.0])
-        return float(np.linalg.norm(body - goal))
+        x, y = physics.views.qpos[physics.root_qpos : physics.root_qpos + 2].tolist()
+        return math.hypot(x - (WALL_THICKNESS + 1.0), y)
 
     @staticmethod
     def _reward_names() -> tuple[str, ...]:
@@ -479,15 +514,16 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
         info = self._get_info(reward_terms=terms, limited=False)
         return obs, float(sum(terms.values())), True, False, info
 
-    def _estimated_pose(self) -> FloatArray:
-        """Eq. (5): body pose from the measured chain lengths and the commanded stance feet."""
-        physics = self._physics()
-        lengths = physics.chain_lengths()
-        feet = self.controller.gait.feet
+    def _estimated_pose(self, lengths: FloatArray | None = None) -> FloatArray:
+        """Eq. (5): body pose from the measured chain lengths and the commanded stance feet.
+
+        ``lengths`` are the measured chain lengths if the caller has read them already.
+        """
+        if lengths is None:
+            lengths = self._physics().chain_lengths()
         try:
-            return kinematics.body_pose_from_stance(
-                lengths, feet, legs=self._stance_legs, geometry=self.geometry
-            )
+            # kinematics.body_pose_from_stance, warm-started from the previous step.
+            return self._estimator.estimate(lengths, self.controller.gait.feet, self._stance_legs)
         except ValueError:
             # Lengths momentarily inconsistent (e.g. a servo at its force limit): fall back on
             # the commanded pose, which the robot also knows.
@@ -495,49 +531,63 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
 
     def _get_obs(self, *, step_peak_force: float) -> FloatArray:
         physics = self._physics()
-        pose = self._estimated_pose()
-        raw_f, raw_t = physics.ft_raw()
-        wrench = contact_wrench(raw_f, raw_t, pose[:3, :3], physics.tool_mass, physics.tool_com_rcs)
-        reading, self._saturated = self._sensor_model.measure(wrench, self._sensor_rng)
-        self._last_wrench = reading
+        lengths = physics.chain_lengths()
+        pose = self._estimated_pose(lengths)
+        wrench = _contact_wrench(physics, pose)
+        if self._readout.model is not self._sensor_model:  # a new episode's sensor
+            self._readout = _SensorReadout(self._sensor_model)
+        reading, self._saturated = self._readout.measure(wrench, self._sensor_rng)
+        self._last_wrench = np.array(reading)
         self._estimated = pose
-        obs = np.concatenate(
+        body, gait = self.controller.body, self.controller.gait
+        (r00, r01, _, x), (r10, r11, _, y), (r20, r21, _, z) = pose[:3].tolist()
+        # One array from Python floats: cheaper than concatenating eight small arrays.
+        obs = np.array(
             [
-                reading,
-                pose[:3, 3],
-                pose[:3, 0],
-                pose[:3, 1],
-                self.controller.body.velocity,
-                physics.chain_lengths().ravel(),
-                self.controller.gait.offsets(self.controller.body.pose),
-                self.controller.gait.phase_features(),
+                *reading,
+                *(x, y, z),
+                *(r00, r10, r20),  # the first two columns of the rotation
+                *(r01, r11, r21),
+                *body.velocity.tolist(),
+                *lengths.ravel().tolist(),
+                *gait.offset_list(body.pose),
+                *gait.phase_feature_list(),
             ]
         )
-        return np.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0)
+        if np.count_nonzero(np.isfinite(obs)) != OBSERVATION_SIZE:
+            obs = np.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0)
+        return obs
 
     def _get_info(
-        self, *, reward_terms: dict[str, float], limited: bool, touched: bool = False
+        self,
+        *,
+        reward_terms: dict[str, float],
+        limited: bool,
+        touched: bool = False,
+        loop_gap: float | None = None,
     ) -> dict[str, Any]:
+        """The info dict; ``loop_gap`` is :meth:`HexdoorPhysics.loop_gap` if known."""
         physics = self._physics()
+        views = physics.views
         reason = self._terminated_reason
         success = reason == "success"
         correct = (reason == "blocked") if self.scenario.locked else success
-        body_world = physics.data.qpos[physics.root_qpos : physics.root_qpos + 3]
+        q = physics.root_qpos
         info: dict[str, Any] = {
             "is_success": success,
             "termination": reason,
             "correct_outcome": bool(correct),
-            "scenario": self.scenario.to_dict(),
+            "scenario": self._scenario_dict(),
             "sim_time": float(physics.data.time),
             "door_angle": physics.door_angle(),
             "handle_angle": physics.handle_angle(),
             "bolt_retraction": physics.bolt_retraction(),
-            "body_position_world": body_world.copy(),
-            "tool_tip_world": physics.data.site_xpos[physics.tool_tip_site_id].copy(),
+            "body_position_world": views.qpos[q : q + 3].copy(),
+            "tool_tip_world": views.site_xpos[physics.tool_tip_site_id].copy(),
             "feet_world": physics.feet_world(),
             "peak_tool_force": self._peak_force,
             "ft_saturated": bool(self._saturated),
-            "loop_gap": physics.loop_gap(),
+            "loop_gap": physics.loop_gap() if loop_gap is None else loop_gap,
             "gait_steps": self.controller.gait.steps_taken,
             "workspace_limited": limited,
             "touch_reflex": touched,
@@ -546,6 +596,13 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
         }
         info.update(reward_terms)
         return info
+
+    def _scenario_dict(self) -> dict[str, Any]:
+        """``self.scenario.to_dict()``, built once per scenario; each call returns a fresh copy."""
+        if self._scenario_cache[0] is not self.scenario:
+            self._scenario_cache = (self.scenario, self.scenario.to_dict())
+        cached = self._scenario_cache[1]
+        return {key: list(value) if type(value) is list else value for key, value in cached.items()}
 
     # -- ground truth for evaluation (never part of the observation) -------------
     def ground_truth(self) -> dict[str, Any]:
@@ -572,3 +629,60 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
             "handle_origin_start": to_start(np.array([0.0, axis_world[1], axis_world[2]])),
             "handle_axis_start": to_start(axis_world),
         }
+
+
+class _SensorReadout:
+    """``FTSensorModel.measure`` on six Python floats, its constants taken once per sensor.
+
+    The same arithmetic in the same order (so the same bits and the same random draws); it runs
+    every step, where building four small arrays and ``np.clip`` cost more than the maths.
+    """
+
+    def __init__(self, model: FTSensorModel) -> None:
+        self.model = model
+        self.bias = np.asarray(model.bias, dtype=np.float64).tolist()
+        self.std = [float(model.force_noise_std)] * 3 + [float(model.torque_noise_std)] * 3
+        self.limits = model.limits.tolist()
+
+    def measure(self, wrench: list[float], rng: np.random.Generator) -> tuple[list[float], bool]:
+        """The sensor's reading of ``wrench`` and whether any axis saturated."""
+        reading = []
+        saturated = False
+        for w, b, s, z, limit in zip(
+            wrench, self.bias, self.std, rng.standard_normal(6).tolist(), self.limits, strict=True
+        ):
+            noisy = w + b + s * z
+            saturated = saturated or abs(noisy) >= limit
+            reading.append(min(max(noisy, -limit), limit))  # np.clip, NaN included
+        return reading, saturated
+
+
+def _flat_setpoints(plan: StepPlan, as_memoryview: bool) -> FloatArray | memoryview:
+    """The plan's chain-length set-points as one flat, C-ordered buffer (ticks x 18)."""
+    flat = np.ascontiguousarray(plan.lengths).reshape(-1)
+    return flat.data if as_memoryview else flat
+
+
+def _contact_wrench(physics: HexdoorPhysics, pose: FloatArray) -> list[float]:
+    """:func:`hexdoor_env.ft_sensor.contact_wrench` of the current reading, believing ``pose``.
+
+    The same arithmetic, operation for operation (so the same bits), in Python floats:
+    ``np.cross`` alone costs ~30 us on two 3-vectors, and this runs every step.
+    """
+    s = physics.views.sensordata
+    a, b = physics.ft_force_adr, physics.ft_torque_adr
+    fx, fy, fz = s[a : a + 3].tolist()
+    tx, ty, tz = s[b : b + 3].tolist()
+    # weight = m R^T g with g = (0, -g, 0) in the GCS: m (-g) times R's second row.
+    m = physics.tool_mass
+    r10, r11, r12 = pose[1, :3].tolist()
+    wx, wy, wz = m * (r10 * -GRAVITY), m * (r11 * -GRAVITY), m * (r12 * -GRAVITY)
+    cx, cy, cz = physics.tool_com_rcs.tolist()
+    return [
+        -fx - wx,
+        -fy - wy,
+        -fz - wz,
+        -tx - (cy * wz - cz * wy),
+        -ty - (cz * wx - cx * wz),
+        -tz - (cx * wy - cy * wx),
+    ]

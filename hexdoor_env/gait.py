@@ -30,12 +30,13 @@ environment stops the body if the stance tripod would leave its workspace.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
-from hexdoor_env.body_control import rotation_vectors_to_matrices
+from hexdoor_env.body_control import rotation_vector_rows, rotation_vectors_to_matrices
 from hexdoor_env.geometry import DEFAULT_GEOMETRY, TRIPODS, RobotGeometry
 
 FloatArray = NDArray[np.float64]
@@ -46,7 +47,8 @@ TRIPOD_INDICES: tuple[NDArray[np.int64], NDArray[np.int64]] = (
     np.array(TRIPODS[0]) - 1,
     np.array(TRIPODS[1]) - 1,
 )
-_HORIZONTAL = np.array([0, 2])  # RCS X (right) and Z (back)
+_TRIPOD_LISTS = tuple(idx.tolist() for idx in TRIPOD_INDICES)  # the same, as Python ints
+Mat3 = tuple[float, float, float, float, float, float, float, float, float]  # row-major 3x3
 
 
 @dataclass(frozen=True)
@@ -86,6 +88,17 @@ def predict_pose(pose: FloatArray, velocity: FloatArray, horizon: float) -> Floa
 def swing_path(start: FloatArray, end: FloatArray, s: FloatArray, height: float) -> FloatArray:
     """Foot positions along a swing, shape (len(s), n_feet, 3), for swing progress ``s`` in [0, 1].
 
+    The feet move from ``start`` to ``end`` (``(n_feet, 3)`` each) along :func:`swing_profile`.
+    """
+    blend, lift = swing_profile(s, height)
+    path = start + blend[:, None, None] * (end - start)
+    path[:, :, 1] += lift[:, None]
+    return path
+
+
+def swing_profile(s: FloatArray, height: float) -> tuple[FloatArray, FloatArray]:
+    """The horizontal blend (0 to 1) and the lift (m) of a swinging foot at swing progress ``s``.
+
     Three parts.  Unload (first 20 %): the foot rises only 0.1 mm, so the body's weight
     moves onto the stance tripod over tens of milliseconds (the legs are stiff: a leg
     unloads within ~0.05 mm, and doing that in a few ms jolts the body by ~15 N at the
@@ -95,10 +108,11 @@ def swing_path(start: FloatArray, end: FloatArray, s: FloatArray, height: float)
     """
     a = 0.2
     unload_height, load_height = 1e-4, 6e-4
-    u = np.clip((s - a) / (1.0 - 2.0 * a), 0.0, 1.0)
+    # np.minimum(np.maximum(.)) is np.clip at a third of its cost on these short arrays.
+    u = np.minimum(np.maximum((s - a) / (1.0 - 2.0 * a), 0.0), 1.0)
     blend = u * u * (3.0 - 2.0 * u)
-    rise = np.clip(s / a, 0.0, 1.0)
-    fall = np.clip((1.0 - s) / a, 0.0, 1.0)
+    rise = np.minimum(np.maximum(s / a, 0.0), 1.0)
+    fall = np.minimum(np.maximum((1.0 - s) / a, 0.0), 1.0)
     lift = np.where(
         s < a,
         unload_height * rise * rise * (3.0 - 2.0 * rise),
@@ -108,9 +122,7 @@ def swing_path(start: FloatArray, end: FloatArray, s: FloatArray, height: float)
             unload_height + (load_height - unload_height) * u + height * np.sin(np.pi * u) ** 2,
         ),
     )
-    path = start + blend[:, None, None] * (end - start)
-    path[:, :, 1] += lift[:, None]
-    return path
+    return blend, lift
 
 
 class TripodGait:
@@ -120,6 +132,8 @@ class TripodGait:
         self.geometry = geometry
         self.params = params or GaitParams()
         self._nominal = geometry.home_feet_rcs  # (6, 3) feet in the RCS at home
+        self._nominal_xz = [(x, z) for x, _, z in self._nominal.tolist()]
+        self._profiles: dict[tuple[float, int, float], tuple[FloatArray, FloatArray, BoolArray]] = {}
         self.reset(geometry.home_feet_rcs)
 
     def reset(self, feet: FloatArray) -> None:
@@ -136,9 +150,48 @@ class TripodGait:
     # -- decisions ------------------------------------------------------------
     def offsets(self, pose: FloatArray) -> FloatArray:
         """Horizontal offset of each planted foot from nominal in the body frame (6,)."""
-        rot, origin = pose[:3, :3], pose[:3, 3]
-        in_body = (self.feet - origin) @ rot
-        return np.linalg.norm((in_body - self._nominal)[:, _HORIZONTAL], axis=1)
+        return np.array(self.offset_list(pose))
+
+    def offset_list(self, pose: FloatArray) -> list[float]:
+        """:meth:`offsets` as a list of Python floats."""
+        (r00, r01, r02, x), (r10, r11, r12, y), (r20, r21, r22, z) = pose[:3].tolist()
+        return self._offsets_at((r00, r01, r02, r10, r11, r12, r20, r21, r22), (x, y, z))
+
+    def _offsets_at(self, rot: Mat3, origin: tuple[float, float, float]) -> list[float]:
+        """:meth:`offsets` for the body at ``origin`` with the orientation ``rot``.
+
+        Python floats: this runs once or twice per env step on six feet, where numpy's per-call
+        overhead would be the whole cost.
+        """
+        r00, _, r02, r10, _, r12, r20, _, r22 = rot  # the Y column is not needed
+        ox, oy, oz = origin
+        out = []
+        for (fx, fy, fz), (nx, nz) in zip(self.feet.tolist(), self._nominal_xz, strict=True):
+            dx, dy, dz = fx - ox, fy - oy, fz - oz
+            # The X and Z components of R^T d (the foot in the body frame), off nominal.
+            x = dx * r00 + dy * r10 + dz * r20 - nx
+            z = dx * r02 + dy * r12 + dz * r22 - nz
+            out.append(math.sqrt(x * x + z * z))
+        return out
+
+    def _predicted_offsets(self, pose: FloatArray, velocity: FloatArray, horizon: float) -> list[float]:
+        """``offset_list(predict_pose(pose, velocity, horizon))``, in Python floats."""
+        vx, vy, vz, wx, wy, wz = velocity.tolist()
+        (r00, r01, r02, x), (r10, r11, r12, y), (r20, r21, r22, z) = pose[:3].tolist()
+        turn = rotation_vector_rows(wx * horizon, wy * horizon, wz * horizon)
+        e00, e01, e02, e10, e11, e12, e20, e21, e22 = turn
+        rot = (  # Exp(w h) R
+            e00 * r00 + e01 * r10 + e02 * r20,
+            e00 * r01 + e01 * r11 + e02 * r21,
+            e00 * r02 + e01 * r12 + e02 * r22,
+            e10 * r00 + e11 * r10 + e12 * r20,
+            e10 * r01 + e11 * r11 + e12 * r21,
+            e10 * r02 + e11 * r12 + e12 * r22,
+            e20 * r00 + e21 * r10 + e22 * r20,
+            e20 * r01 + e21 * r11 + e22 * r21,
+            e20 * r02 + e21 * r12 + e22 * r22,
+        )
+        return self._offsets_at(rot, (x + vx * horizon, y + vy * horizon, z + vz * horizon))
 
     def _landing_targets(self, pose: FloatArray, velocity: FloatArray, tripod: int) -> FloatArray:
         p = self.params
@@ -160,21 +213,24 @@ class TripodGait:
         if self._just_landed >= 0:
             other = 1 - self._just_landed
             self._just_landed = -1
-            if np.max(self.offsets(pose)[TRIPOD_INDICES[other]]) > p.follow_threshold:
+            offsets = self.offset_list(pose)
+            if max(offsets[i] for i in _TRIPOD_LISTS[other]) > p.follow_threshold:
                 self._start_swing(pose, velocity, other)
                 return
-        predicted = self.offsets(predict_pose(pose, velocity, p.lookahead))
+        predicted = self._predicted_offsets(pose, velocity, p.lookahead)
+        vx, vy, vz, wx, wy, wz = velocity.tolist()
         at_rest = (
-            np.linalg.norm(velocity[:3]) < p.rest_speed and np.linalg.norm(velocity[3:]) < p.rest_turn_rate
+            math.sqrt(vx * vx + vy * vy + vz * vz) < p.rest_speed
+            and math.sqrt(wx * wx + wy * wy + wz * wz) < p.rest_turn_rate
         )
-        if at_rest and np.max(predicted) > p.recentre_threshold:
+        if at_rest and max(predicted) > p.recentre_threshold:
             # "Legs follow" (paper Fig. 4): a body at rest brings its feet back under it.
-            worst = [float(np.max(predicted[idx])) for idx in TRIPOD_INDICES]
+            worst = [max(predicted[i] for i in legs) for legs in _TRIPOD_LISTS]
             self._start_swing(pose, velocity, 0 if worst[0] >= worst[1] else 1)
             return
-        if np.max(predicted) <= p.step_trigger:
+        if max(predicted) <= p.step_trigger:
             return
-        worst = [float(np.max(predicted[idx])) for idx in TRIPOD_INDICES]
+        worst = [max(predicted[i] for i in legs) for legs in _TRIPOD_LISTS]
         self._start_swing(pose, velocity, 0 if worst[0] >= worst[1] else 1)
 
     def _start_swing(self, pose: FloatArray, velocity: FloatArray, tripod: int) -> None:
@@ -182,7 +238,11 @@ class TripodGait:
         self.swing_elapsed = 0.0
         self.swing_from = self.feet.copy()
         self.swing_to = self.feet.copy()
-        self.swing_to[TRIPOD_INDICES[tripod]] = self._landing_targets(pose, velocity, tripod)
+        legs = TRIPOD_INDICES[tripod]
+        self.swing_to[legs] = self._landing_targets(pose, velocity, tripod)
+        # The swinging feet's start and travel, for every step of this swing.
+        self._swing_start = self.swing_from[legs]
+        self._swing_travel = self.swing_to[legs] - self._swing_start
 
     # -- per-tick targets -----------------------------------------------------
     def plan(
@@ -196,17 +256,35 @@ class TripodGait:
         """
         if self.swing_tripod < 0 and not hold:
             self._maybe_start_swing(pose, velocity)
-        feet = np.broadcast_to(self.feet, (ticks, 6, 3)).copy()
+        feet = np.empty((ticks, 6, 3))
+        feet[:] = self.feet
         stance = np.ones((ticks, 6), dtype=bool)
         if self.swing_tripod >= 0:
             legs = TRIPOD_INDICES[self.swing_tripod]
-            t = self.swing_elapsed + dt * np.arange(1, ticks + 1)
-            s = np.clip(t / self.params.swing_duration, 0.0, 1.0)
-            feet[:, legs] = swing_path(
-                self.swing_from[legs], self.swing_to[legs], s, self.params.swing_height
-            )
-            stance[:, legs] = (s >= 1.0)[:, None]
+            blend, lift, landed = self._swing_ticks(ticks, dt)
+            path = self._swing_start + blend * self._swing_travel  # swing_path, with a cached profile
+            path[:, :, 1] += lift
+            feet[:, legs] = path
+            stance[:, legs] = landed
         return feet, stance
+
+    def _swing_ticks(self, ticks: int, dt: float) -> tuple[FloatArray, FloatArray, BoolArray]:
+        """:func:`swing_profile` of the next ``ticks`` ticks and their landed flags, broadcastable.
+
+        Every swing passes through the same elapsed times, so the profiles are cached by them:
+        after the first swing no step computes one.
+        """
+        key = (self.swing_elapsed, ticks, dt)
+        entry = self._profiles.get(key)
+        if entry is None:
+            t = self.swing_elapsed + dt * np.arange(1, ticks + 1)
+            s = np.minimum(np.maximum(t / self.params.swing_duration, 0.0), 1.0)
+            blend, lift = swing_profile(s, self.params.swing_height)
+            entry = (blend[:, None, None], lift[:, None], (s >= 1.0)[:, None])
+            if len(self._profiles) > 4096:  # odd tick counts or clocks: do not grow without bound
+                self._profiles.clear()
+            self._profiles[key] = entry
+        return entry
 
     def advance(self, ticks: int, dt: float) -> None:
         """Advance the gait's clock by ``ticks`` control periods."""
@@ -222,7 +300,11 @@ class TripodGait:
 
     def phase_features(self) -> FloatArray:
         """``[all standing, tripod 1-3-5 in the air, tripod 2-4-6 in the air, swing progress]``."""
-        out = np.zeros(4)
+        return np.array(self.phase_feature_list())
+
+    def phase_feature_list(self) -> list[float]:
+        """:meth:`phase_features` as a list of Python floats."""
+        out = [0.0, 0.0, 0.0, 0.0]
         out[self.swing_tripod + 1] = 1.0
         if self.swing_tripod >= 0:
             out[3] = self.swing_elapsed / self.params.swing_duration

@@ -6,7 +6,8 @@ centre ``S_i1``.  This module implements, vectorised over the six legs:
 
 * :func:`inverse_kinematics` -- body pose + ground feet -> chain lengths (Eqs 2-3),
 * :func:`feet_in_body` -- chain lengths -> feet in the robot frame (Eqs 4 and 6, a quartic per leg),
-* :func:`body_pose_from_stance` -- chain lengths + planted feet -> body pose (Eq 5).
+* :func:`body_pose_from_stance` -- chain lengths + planted feet -> body pose (Eq 5);
+  :class:`StanceEstimator` gives the same pose for a stream of ticks, warm-started.
 
 All maths is in the paper's frames (``hexdoor_env/frames.py``): RCS ``X`` right, ``Y`` up, ``Z``
 back; the GCS uses the same axis convention.  Poses are 4x4 homogeneous transforms (``^G_R T``),
@@ -21,7 +22,10 @@ Notation (``equations.md``, Eq 6): ``p = l_i1 - s`` (distance ``O_iL -> O_iA``),
 
 The functions that run every control tick (1 ms) avoid per-leg Python loops: each is a fixed
 sequence of numpy operations on ``(6,)`` or ``(6, 4)`` arrays, so their cost is numpy's per-call
-overhead (see the timings in ``tests/test_kinematics.py``).
+overhead (see the timings in ``tests/test_kinematics.py``).  The once-per-step Eq 5 path works on
+3-vectors, 3x3 matrices and at most six legs, where even that overhead dominates, so it uses
+Python floats (measured after ``mj_step``, which evicts numpy's code and data from the caches:
+about a third of the cost of the same steps in numpy).
 """
 
 from __future__ import annotations
@@ -34,7 +38,6 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from hexdoor_env.frames import homogeneous
 from hexdoor_env.geometry import DEFAULT_GEOMETRY, NUM_LEGS, RobotGeometry
 
 FloatArray = NDArray[np.float64]
@@ -43,6 +46,7 @@ IndexArray = NDArray[np.intp]
 
 __all__ = [
     "KinematicsError",
+    "StanceEstimator",
     "body_pose_from_stance",
     "feet_in_body",
     "inverse_kinematics",
@@ -94,6 +98,28 @@ class _LegData:
     u_limit: float
     cos_limit: float  # cos(u_joint_limit)
     sin_limit: float  # sin(u_joint_limit)
+    k: _Scalars  # the scalars the 1 kHz code combines with arrays
+
+
+class _Scalars(NamedTuple):
+    """Scalars of :class:`_LegData` as 0-d arrays.
+
+    numpy combines 0-d arrays with arrays faster than Python floats, which matters on the tiny
+    arrays of the 1 kHz path.
+    """
+
+    zero: FloatArray
+    one: FloatArray
+    two: FloatArray
+    tiny: FloatArray
+    s: FloatArray
+    h_u: FloatArray
+    h_s: FloatArray
+    dd: FloatArray  # d_U d_S
+    minus_2du: FloatArray  # -2 d_U
+    const: FloatArray
+    cos_limit: FloatArray
+    sin_limit: FloatArray
 
 
 _CACHE: dict[int, tuple[RobotGeometry, _LegData]] = {}
@@ -124,6 +150,25 @@ def _leg_data(geometry: RobotGeometry) -> _LegData:
         u_limit=limit,
         cos_limit=float(np.cos(limit)),
         sin_limit=float(np.sin(limit)),
+        k=_Scalars(
+            *(
+                np.array(value)
+                for value in (
+                    0.0,
+                    1.0,
+                    2.0,
+                    _TINY,
+                    geometry.s,
+                    geometry.h_u,
+                    geometry.h_s,
+                    geometry.d_u * geometry.d_s,
+                    -2.0 * geometry.d_u,
+                    geometry.d_u**2 + geometry.d_s**2 + geometry.h_u**2 + geometry.h_s**2,
+                    np.cos(limit),
+                    np.sin(limit),
+                )
+            )
+        ),
     )
     if len(_CACHE) > 64:  # many throw-away geometries (tests, sweeps): do not grow without bound
         _CACHE.clear()
@@ -200,29 +245,32 @@ def _ik_core(feet_lcs: FloatArray, data: _LegData) -> tuple[FloatArray, FloatArr
     of ``theta_i1 = atan2(-z, x)`` and ``theta_i2 = arcsin(y / l1)`` are plain ratios:
     ``c1 = x / r_xz``, ``s1 = -z / r_xz``, ``c2 = r_xz / l1``, ``s2 = y / l1``.
     """
-    x = feet_lcs[:, 0]
-    y = feet_lcs[:, 1]
-    z = feet_lcs[:, 2]
-    rxz2 = x * x + z * z
-    rxz = np.sqrt(rxz2)
-    l1 = np.sqrt(rxz2 + y * y)
-    inv_rxz = 1.0 / np.maximum(rxz, _TINY)
-    inv_l1 = 1.0 / np.maximum(l1, _TINY)
-    p = l1 - data.s
+    # This runs on every tick's legs, where numpy's per-call overhead is the cost: the constants
+    # are 0-d arrays (cheaper operands than Python floats) and results are written in place.
+    k = data.k
+    # Work on contiguous rows (x, y, z; l1, l2, l3): ufuncs on strided columns cost more.
+    x, y, z = xyz = feet_lcs.T.copy()
+    sq = xyz * xyz
+    # One buffer for the rows r_xz, l1, l2, l3: r_xz and l1 (and their inverses) in one call each.
+    rows = np.empty((4, feet_lcs.shape[0]))
+    np.add(sq[0], sq[2], out=rows[0])
+    np.add(rows[0], sq[1], out=rows[1])
+    radii = rows[:2]
+    np.sqrt(radii, out=radii)
+    rxz, l1 = radii
+    inv_rxz, inv_l1 = k.one / np.maximum(radii, k.tiny)
+    lengths = rows[1:]
+    p = l1 - k.s
     # Eq 2 expanded (equations.md, derivation step 1): with the orthonormal ^iL_iA R,
     # l_{2,3}^2 = K - 2[h_U (p s2 + h_S c2) + d_U d_S c1 -/+ d_U s1 (p c2 - h_S s2)].
-    common = (
-        p * p
-        + data.const
-        - 2.0 * (data.h_u * (p * y + data.h_s * rxz) * inv_l1 + data.d_u * data.d_s * x * inv_rxz)
-    )
-    cross = (-2.0 * data.d_u) * (z * inv_rxz) * ((p * rxz - data.h_s * y) * inv_l1)
-    lengths = np.empty((feet_lcs.shape[0], 3))
-    lengths[:, 0] = l1
+    common = p * p + k.const - k.two * (k.h_u * (p * y + k.h_s * rxz) * inv_l1 + k.dd * x * inv_rxz)
+    cross = k.minus_2du * (z * inv_rxz) * ((p * rxz - k.h_s * y) * inv_l1)
+    np.add(common, cross, out=lengths[1])
+    np.subtract(common, cross, out=lengths[2])
+    ups = lengths[1:]
     # max(., 0) is only reachable through rounding for degenerate feet; it keeps sqrt real.
-    lengths[:, 1] = np.sqrt(np.maximum(common + cross, 0.0))
-    lengths[:, 2] = np.sqrt(np.maximum(common - cross, 0.0))
-    return lengths, rxz, l1
+    np.sqrt(np.maximum(ups, k.zero, out=ups), out=ups)
+    return lengths.T.copy(), rxz, l1
 
 
 def _unit_clip(values: FloatArray) -> FloatArray:
@@ -374,20 +422,30 @@ def inverse_kinematics_batch(
     n = poses.shape[0]
     if poses.shape != (n, 4, 4) or arr.shape != (n, NUM_LEGS, 3):
         raise ValueError(f"need body_poses (n, 4, 4) and feet (n, 6, 3), got {poses.shape} and {arr.shape}")
-    finite = np.isfinite(poses).all(axis=(1, 2)) & np.isfinite(arr).all(axis=(1, 2))
+    # One count for the usual all-finite case; the per-tick flags only when it fails.
+    all_finite = np.count_nonzero(np.isfinite(poses)) + np.count_nonzero(np.isfinite(arr)) == (
+        poses.size + arr.size
+    )
     # Row form of _feet_to_lcs for every tick: (f - o) @ R_body, minus the LCS origin, @ R_leg.
     w = np.matmul(arr - poses[:, None, :3, 3], poses[:, :3, :3]) - data.trans
     feet_lcs = np.matmul(w[:, :, None, :], data.rot)[:, :, 0, :].reshape(n * NUM_LEGS, 3)
-    feet_lcs[~np.repeat(finite, NUM_LEGS)] = 1.0  # placeholder rows, replaced below
+    finite = None
+    if not all_finite:
+        finite = np.isfinite(poses).all(axis=(1, 2)) & np.isfinite(arr).all(axis=(1, 2))
+        feet_lcs[~np.repeat(finite, NUM_LEGS)] = 1.0  # placeholder rows, replaced below
     lengths, rxz, l1 = _ik_core(feet_lcs, data)
     lengths = lengths.reshape(n, NUM_LEGS, 3)
-    in_stroke = ((lengths >= data.lo) & (lengths <= data.hi)).all(axis=(1, 2))
+    in_stroke = (lengths >= data.lo) & (lengths <= data.hi)
     # Same exact U-angle tests as the gate of _ik_checked, without atan2/arcsin.
-    theta1_ok = feet_lcs[:, 0] >= data.cos_limit * rxz
-    theta2_ok = np.abs(feet_lcs[:, 1]) <= data.sin_limit * l1
-    angles_ok = (theta1_ok & theta2_ok).reshape(n, NUM_LEGS).all(axis=1)
-    ok = finite & in_stroke & angles_ok
-    if not finite.all():
+    k = data.k
+    angles_ok = (feet_lcs[:, 0] >= k.cos_limit * rxz) & (np.abs(feet_lcs[:, 1]) <= k.sin_limit * l1)
+    if finite is None and np.count_nonzero(in_stroke) + np.count_nonzero(angles_ok) == (
+        in_stroke.size + angles_ok.size
+    ):
+        return lengths, np.ones(n, dtype=bool)  # every tick reachable (the usual case)
+    ok = in_stroke.all(axis=(1, 2)) & angles_ok.reshape(n, NUM_LEGS).all(axis=1)
+    if finite is not None:
+        ok &= finite
         lengths[~finite] = geometry.home_lengths
     return lengths, ok
 
@@ -677,29 +735,165 @@ def feet_in_body(
 # ---------------------------------------------------------------------------
 # Body pose from the stance legs (Eq 5)
 # ---------------------------------------------------------------------------
+# The fit below works on 3-vectors and 3x3 matrices, in Python floats: numpy's per-call overhead
+# would be the whole cost.  Points are (x, y, z) tuples, matrices 9-tuples in row-major order.
+Vec3 = tuple[float, float, float]
+Mat3 = tuple[float, float, float, float, float, float, float, float, float]
+
+_FLIP_LAST = np.array([1.0, 1.0, -1.0])
+# Newton's iterations for a rotation (_polar_rotation, _rotation_near): at most this many steps,
+# a last step this small (the error then is ~1e-17), and a determinant clearly positive (a
+# rotation's is 1).
+_ROTATION_MAX_STEPS = 6
+_ROTATION_STEP_TOL = 1e-8
+_POLAR_MIN_DET = 0.5
+
+
+def _det3(m: FloatArray) -> float:
+    """Determinant of a 3x3 matrix in Python floats (``np.linalg.det`` costs ~7 us on a 3x3)."""
+    (a, b, c), (d, e, f), (g, h, i) = m.tolist()
+    return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+
+
 def _nearest_rotation(m: FloatArray) -> FloatArray:
     """The rotation nearest to ``m`` in the Frobenius norm (SVD polar factor with det = +1)."""
     u_mat, _, vt = np.linalg.svd(m)
-    fix = np.ones(3)
-    fix[2] = 1.0 if np.linalg.det(u_mat @ vt) >= 0.0 else -1.0
-    return np.asarray((u_mat * fix) @ vt, dtype=np.float64)
+    rot = np.asarray(u_mat @ vt, dtype=np.float64)
+    # The sign must come from U V^T itself (+-1), not from det(m): the Kabsch matrix of feet on
+    # flat ground has rank 2, so det(m) is rounding noise.
+    if _det3(rot) >= 0.0:
+        return rot
+    return np.asarray((u_mat * _FLIP_LAST) @ vt, dtype=np.float64)
 
 
-def _kabsch(body_pts: FloatArray, ground_pts: FloatArray) -> FloatArray:
-    """Least-squares rigid transform with ``ground ~= R body + O`` (Kabsch), as a 4x4."""
-    cb = body_pts.mean(axis=0)
-    cg = ground_pts.mean(axis=0)
-    rot = _nearest_rotation((ground_pts - cg).T @ (body_pts - cb))
-    return homogeneous(rot, cg - rot @ cb)
+def _nearest_rotation3(m: Mat3) -> Mat3:
+    """:func:`_nearest_rotation` for a 9-tuple."""
+    x0, x1, x2, x3, x4, x5, x6, x7, x8 = _nearest_rotation(np.array(m).reshape(3, 3)).ravel().tolist()
+    return x0, x1, x2, x3, x4, x5, x6, x7, x8
 
 
-def _trilaterate_above(points: FloatArray, radii: FloatArray) -> FloatArray:
-    """The intersection of three spheres on the +Y_G side of the plane through their centres.
+def _polar_rotation(m: Mat3) -> Mat3:
+    """:func:`_nearest_rotation` of a matrix that is nearly a rotation already.
 
-    Written with Python floats: on 3-vectors numpy's per-call overhead would be the whole cost.
+    Newton's iteration for the polar factor, ``X <- (X + X^-T) / 2``, converges quadratically
+    from such a matrix to the same rotation as the SVD (the orthogonal polar factor of a matrix
+    with det > 0) in a few steps, where ``np.linalg.svd`` costs tens of microseconds of
+    overhead.  Anything else (a reflection, a matrix far from orthogonal, no convergence) goes
+    to the SVD.
     """
-    (x1, y1, z1), (x2, y2, z2), (x3, y3, z3) = points.tolist()
-    r1, r2, r3 = radii.tolist()
+    x0, x1, x2, x3, x4, x5, x6, x7, x8 = m
+    for _ in range(_ROTATION_MAX_STEPS):
+        # Cofactors: X^-T = cof(X) / det(X).
+        c0, c1, c2 = x4 * x8 - x5 * x7, x5 * x6 - x3 * x8, x3 * x7 - x4 * x6
+        c3, c4, c5 = x2 * x7 - x1 * x8, x0 * x8 - x2 * x6, x1 * x6 - x0 * x7
+        c6, c7, c8 = x1 * x5 - x2 * x4, x2 * x3 - x0 * x5, x0 * x4 - x1 * x3
+        det = x0 * c0 + x1 * c1 + x2 * c2
+        if not det > _POLAR_MIN_DET:  # also NaN
+            break
+        h = 0.5 / det
+        d0, d1, d2 = h * c0 - 0.5 * x0, h * c1 - 0.5 * x1, h * c2 - 0.5 * x2  # the step
+        d3, d4, d5 = h * c3 - 0.5 * x3, h * c4 - 0.5 * x4, h * c5 - 0.5 * x5
+        d6, d7, d8 = h * c6 - 0.5 * x6, h * c7 - 0.5 * x7, h * c8 - 0.5 * x8
+        x0, x1, x2 = x0 + d0, x1 + d1, x2 + d2
+        x3, x4, x5 = x3 + d3, x4 + d4, x5 + d5
+        x6, x7, x8 = x6 + d6, x7 + d7, x8 + d8
+        # The error after a step is about half the square of the step.
+        step = max(abs(d0), abs(d1), abs(d2), abs(d3), abs(d4), abs(d5), abs(d6), abs(d7), abs(d8))
+        if step <= _ROTATION_STEP_TOL:
+            return x0, x1, x2, x3, x4, x5, x6, x7, x8
+    return _nearest_rotation3(m)
+
+
+def _rotation_near(m: Mat3, guess: Mat3) -> Mat3 | None:
+    """:func:`_nearest_rotation` of ``m`` by Newton steps on SO(3) from the rotation ``guess``.
+
+    The nearest rotation maximises ``f(R) = tr(R^T m)``.  With ``A = R^T m``, ``f(R Exp(d))`` is
+    ``tr(A) + w.d - d^T (tr(A) I - S) d / 2 + ...`` (``S`` the symmetric part of ``A``, ``w`` the
+    axial vector of its skew part), so the Newton step is ``d = (tr(A) I - S)^-1 w``, applied as
+    a Cayley rotation.  Where the Hessian ``tr(A) I - S`` is positive definite the point is the
+    global maximum (no other critical point of ``f`` is a local maximum), so a converged result
+    equals the SVD's.  Unlike the polar iteration this needs no inverse of ``m``: the Kabsch
+    matrix of feet on flat ground has rank 2.  Returns None when it does not converge.
+    """
+    h00, h01, h02, h10, h11, h12, h20, h21, h22 = m
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = guess
+    for _ in range(_ROTATION_MAX_STEPS):
+        # A = R^T m
+        a00 = r00 * h00 + r10 * h10 + r20 * h20
+        a01 = r00 * h01 + r10 * h11 + r20 * h21
+        a02 = r00 * h02 + r10 * h12 + r20 * h22
+        a10 = r01 * h00 + r11 * h10 + r21 * h20
+        a11 = r01 * h01 + r11 * h11 + r21 * h21
+        a12 = r01 * h02 + r11 * h12 + r21 * h22
+        a20 = r02 * h00 + r12 * h10 + r22 * h20
+        a21 = r02 * h01 + r12 * h11 + r22 * h21
+        a22 = r02 * h02 + r12 * h12 + r22 * h22
+        w0, w1, w2 = a21 - a12, a02 - a20, a10 - a01
+        # The Hessian K = tr(A) I - S, its cofactors and determinant.
+        k00, k11, k22 = a11 + a22, a00 + a22, a00 + a11
+        k01, k02, k12 = -0.5 * (a01 + a10), -0.5 * (a02 + a20), -0.5 * (a12 + a21)
+        c00, c11, c22 = k11 * k22 - k12 * k12, k00 * k22 - k02 * k02, k00 * k11 - k01 * k01
+        c01, c02, c12 = k02 * k12 - k01 * k22, k01 * k12 - k02 * k11, k01 * k02 - k00 * k12
+        det = k00 * c00 + k01 * c01 + k02 * c02
+        if not (k00 > 0.0 and c22 > 0.0 and det > 0.0):  # not positive definite (or NaN)
+            return None
+        inv = 0.5 / det  # the step d = K^-1 w, halved for the Cayley form: v = d / 2
+        vx = (c00 * w0 + c01 * w1 + c02 * w2) * inv
+        vy = (c01 * w0 + c11 * w1 + c12 * w2) * inv
+        vz = (c02 * w0 + c12 * w1 + c22 * w2) * inv
+        # Cayley: E = I + 2 ([v]x + [v]x^2) / (1 + |v|^2), a rotation by ~|d| about d.
+        ss = vx * vx + vy * vy + vz * vz
+        f = 2.0 / (1.0 + ss)
+        xy, xz, yz = vx * vy, vx * vz, vy * vz
+        e00, e11, e22 = 1.0 + f * (vx * vx - ss), 1.0 + f * (vy * vy - ss), 1.0 + f * (vz * vz - ss)
+        e01, e10 = f * (xy - vz), f * (xy + vz)
+        e02, e20 = f * (xz + vy), f * (xz - vy)
+        e12, e21 = f * (yz - vx), f * (yz + vx)
+        # R <- R E, row by row
+        r00, r01, r02 = (
+            r00 * e00 + r01 * e10 + r02 * e20,
+            r00 * e01 + r01 * e11 + r02 * e21,
+            r00 * e02 + r01 * e12 + r02 * e22,
+        )
+        r10, r11, r12 = (
+            r10 * e00 + r11 * e10 + r12 * e20,
+            r10 * e01 + r11 * e11 + r12 * e21,
+            r10 * e02 + r11 * e12 + r12 * e22,
+        )
+        r20, r21, r22 = (
+            r20 * e00 + r21 * e10 + r22 * e20,
+            r20 * e01 + r21 * e11 + r22 * e21,
+            r20 * e02 + r21 * e12 + r22 * e22,
+        )
+        # The error after a step is about the square of the step (|d| = 2 |v|).
+        if max(abs(vx), abs(vy), abs(vz)) <= 0.5 * _ROTATION_STEP_TOL:
+            return r00, r01, r02, r10, r11, r12, r20, r21, r22
+    return None
+
+
+def _pose_matrix(rot: Mat3, origin: Vec3) -> FloatArray:
+    """The 4x4 ``^G_R T`` of a rotation and an origin."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rot
+    x, y, z = origin
+    return np.array([[r00, r01, r02, x], [r10, r11, r12, y], [r20, r21, r22, z], [0.0, 0.0, 0.0, 1.0]])
+
+
+class _TriFrame(NamedTuple):
+    """The frame of three sphere centres: the part of trilateration that needs no radii."""
+
+    p1: Vec3
+    ex: Vec3
+    ey: Vec3
+    ez: Vec3
+    d: float  # |p2 - p1|
+    i: float  # (p3 - p1) along ex
+    j: float  # (p3 - p1) along ey
+    sign: float  # +1 or -1: the side of the plane the body is on (+Y_G)
+
+
+def _trilateration_frame(points: list[Vec3]) -> _TriFrame:
+    """Frame of :func:`_trilaterate`, from the three sphere centres."""
+    (x1, y1, z1), (x2, y2, z2), (x3, y3, z3) = points
     ex = (x2 - x1, y2 - y1, z2 - z1)
     d = math.sqrt(ex[0] ** 2 + ex[1] ** 2 + ex[2] ** 2)
     ex = (ex[0] / d, ex[1] / d, ex[2] / d)
@@ -711,16 +905,22 @@ def _trilaterate_above(points: FloatArray, radii: FloatArray) -> FloatArray:
     ez = (ex[1] * ey[2] - ex[2] * ey[1], ex[2] * ey[0] - ex[0] * ey[2], ex[0] * ey[1] - ex[1] * ey[0])
     # Eq 5 has two mirror solutions; the body stands above its feet (equations.md section 4 item 9).
     sign = -1.0 if ez[1] < 0.0 else 1.0
-    x = (r1 * r1 - r2 * r2 + d * d) / (2.0 * d)
-    y = (r1 * r1 - r3 * r3 + i * i + j * j) / (2.0 * j) - i * x / j
+    return _TriFrame((x1, y1, z1), ex, ey, ez, d, i, j, sign)
+
+
+def _trilaterate(frame: _TriFrame, body_pts: list[Vec3]) -> Vec3:
+    """The point at distances ``|body_pts[k]|`` from the centres of ``frame``, on the body's side."""
+    r1s, r2s, r3s = (x * x + y * y + z * z for x, y, z in body_pts)
+    d, i, j = frame.d, frame.i, frame.j
+    x = (r1s - r2s + d * d) / (2.0 * d)
+    y = (r1s - r3s + i * i + j * j) / (2.0 * j) - i * x / j
     # Noisy lengths can make the spheres miss each other slightly: then take the closest point (z = 0).
-    z = sign * math.sqrt(max(r1 * r1 - x * x - y * y, 0.0))
-    return np.array(
-        [
-            x1 + x * ex[0] + y * ey[0] + z * ez[0],
-            y1 + x * ex[1] + y * ey[1] + z * ez[1],
-            z1 + x * ex[2] + y * ey[2] + z * ez[2],
-        ]
+    z = frame.sign * math.sqrt(max(r1s - x * x - y * y, 0.0))
+    (x1, y1, z1), ex, ey, ez = frame.p1, frame.ex, frame.ey, frame.ez
+    return (
+        x1 + x * ex[0] + y * ey[0] + z * ez[0],
+        y1 + x * ex[1] + y * ey[1] + z * ez[1],
+        z1 + x * ex[2] + y * ey[2] + z * ez[2],
     )
 
 
@@ -733,6 +933,128 @@ def _collinear(points: FloatArray) -> bool:
         return True
     off = rel - np.outer(rel @ far / span2, far)
     return float(np.einsum("ij,ij->i", off, off).max()) <= 1e-12 * span2
+
+
+def _points_to_matrix(body_pts: list[Vec3], ground_pts: list[Vec3], origin: Vec3) -> Mat3:
+    """``[^G S_i - ^G O_R][^R S_i]^-1`` with the three points as the columns (by the adjugate)."""
+    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = body_pts  # B, a row per point
+    # The adjugate of B (its cofactors, transposed): B^-1 = c / det(B).
+    c00, c01, c02 = a11 * a22 - a12 * a21, a02 * a21 - a01 * a22, a01 * a12 - a02 * a11
+    c10, c11, c12 = a12 * a20 - a10 * a22, a00 * a22 - a02 * a20, a02 * a10 - a00 * a12
+    c20, c21, c22 = a10 * a21 - a11 * a20, a01 * a20 - a00 * a21, a00 * a11 - a01 * a10
+    inv_det = 1.0 / (a00 * c00 + a01 * c10 + a02 * c20)
+    ox, oy, oz = origin
+    (g00, g01, g02), (g10, g11, g12), (g20, g21, g22) = (
+        (x - ox, y - oy, z - oz) for x, y, z in ground_pts
+    )  # G, a row per point
+    # M = G^T B^-T = (B^-1 G)^T
+    return (
+        (c00 * g00 + c01 * g10 + c02 * g20) * inv_det,
+        (c10 * g00 + c11 * g10 + c12 * g20) * inv_det,
+        (c20 * g00 + c21 * g10 + c22 * g20) * inv_det,
+        (c00 * g01 + c01 * g11 + c02 * g21) * inv_det,
+        (c10 * g01 + c11 * g11 + c12 * g21) * inv_det,
+        (c20 * g01 + c21 * g11 + c22 * g21) * inv_det,
+        (c00 * g02 + c01 * g12 + c02 * g22) * inv_det,
+        (c10 * g02 + c11 * g12 + c12 * g22) * inv_det,
+        (c20 * g02 + c21 * g12 + c22 * g22) * inv_det,
+    )
+
+
+class _GroundFit:
+    """Eq 5's fit of the body to ``n >= 3`` planted feet, in Python floats.
+
+    Everything that needs only the feet is computed once (a foothold set stays put for many
+    ticks).  With three feet: trilaterate the body origin (on the +Y_G side of the feet plane), then the
+    nearest rotation to ``[^G S_i - ^G O_R][^R S_i]^-1``; with more: least-squares rigid fit
+    (Kabsch) of ``^R S_i -> ^G S_i``.
+    """
+
+    def __init__(self, ground: FloatArray) -> None:
+        self.n = len(ground)
+        self.ground: list[Vec3] = [(x, y, z) for x, y, z in ground.tolist()]
+        if self.n > 3:
+            n = self.n
+            cx = sum(p[0] for p in self.ground) / n
+            cy = sum(p[1] for p in self.ground) / n
+            cz = sum(p[2] for p in self.ground) / n
+            self.centroid = (cx, cy, cz)
+            self.centred = [(x - cx, y - cy, z - cz) for x, y, z in self.ground]
+        else:
+            self.frame = _trilateration_frame(self.ground)
+
+    def solve(self, body_pts: list[Vec3], guess: Mat3 | None = None) -> tuple[Mat3, Vec3]:
+        """``^G_R R`` and ``^G O_R`` from the feet in the body frame (in the order of ``ground``).
+
+        ``guess``, a rotation near the answer (the previous tick's), lets the fit skip the SVD;
+        the result is the same to rounding.
+        """
+        if self.n > 3:
+            return self._kabsch(body_pts, guess)
+        origin = _trilaterate(self.frame, body_pts)
+        # A rotation but for the length noise, so the polar iteration converges in a few steps.
+        return _polar_rotation(_points_to_matrix(body_pts, self.ground, origin)), origin
+
+    def _kabsch(self, body_pts: list[Vec3], guess: Mat3 | None) -> tuple[Mat3, Vec3]:
+        n = self.n
+        bx = sum(p[0] for p in body_pts) / n
+        by = sum(p[1] for p in body_pts) / n
+        bz = sum(p[2] for p in body_pts) / n
+        # The cross-covariance sum_i (g_i - g)(b_i - b)^T.
+        h00 = h01 = h02 = h10 = h11 = h12 = h20 = h21 = h22 = 0.0
+        for (gx, gy, gz), (x, y, z) in zip(self.centred, body_pts, strict=True):
+            x, y, z = x - bx, y - by, z - bz
+            h00, h01, h02 = h00 + gx * x, h01 + gx * y, h02 + gx * z
+            h10, h11, h12 = h10 + gy * x, h11 + gy * y, h12 + gy * z
+            h20, h21, h22 = h20 + gz * x, h21 + gz * y, h22 + gz * z
+        cov = (h00, h01, h02, h10, h11, h12, h20, h21, h22)
+        rot = _rotation_near(cov, guess) if guess is not None else None
+        if rot is None:
+            rot = _nearest_rotation3(cov)
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = rot
+        cx, cy, cz = self.centroid
+        origin = (
+            cx - (r00 * bx + r01 * by + r02 * bz),
+            cy - (r10 * bx + r11 * by + r12 * bz),
+            cz - (r20 * bx + r21 * by + r22 * bz),
+        )
+        return rot, origin
+
+
+def _stance_index(legs: Sequence[int]) -> tuple[list[int], IndexArray]:
+    """Validated 1-based stance leg numbers and their 0-based row indices."""
+    try:
+        leg_list = [int(leg) for leg in legs]
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"legs must be a sequence of leg numbers 1..6, got {legs!r}") from exc
+    if any(not 1 <= leg <= NUM_LEGS for leg in leg_list):
+        raise ValueError(f"legs must be numbers 1..6, got {leg_list}")
+    if len(set(leg_list)) != len(leg_list):
+        raise ValueError(f"legs must be distinct, got {leg_list}")
+    if len(leg_list) < 3:
+        raise ValueError(f"need at least 3 stance legs to fix the body pose, got {leg_list}")
+    return leg_list, np.asarray(leg_list, dtype=np.intp) - 1
+
+
+def _stance_arrays(lengths: FloatArray, feet: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """``lengths`` and ``feet`` as float arrays, both of shape ``(6, 3)``."""
+    len_all = np.asarray(lengths, dtype=np.float64)
+    feet_all = np.asarray(feet, dtype=np.float64)
+    if len_all.shape != (NUM_LEGS, 3):
+        raise ValueError(f"lengths must have shape (6, 3), got {len_all.shape}")
+    if feet_all.shape != (NUM_LEGS, 3):
+        raise ValueError(f"feet must have shape (6, 3), got {feet_all.shape}")
+    return len_all, feet_all
+
+
+def _stance_ground(feet_all: FloatArray, idx: IndexArray, leg_list: list[int]) -> FloatArray:
+    """The planted feet of the stance legs, checked finite and not collinear."""
+    ground = feet_all[idx]
+    if not np.isfinite(ground).all():
+        raise ValueError(f"feet of stance legs {leg_list} contain non-finite values: {ground.tolist()}")
+    if _collinear(ground):
+        raise ValueError(f"the feet of legs {leg_list} are collinear; the body pose is not determined")
+    return ground
 
 
 def body_pose_from_stance(
@@ -753,6 +1075,9 @@ def body_pose_from_stance(
     lengths still give a proper rotation.  With four or more legs a least-squares rigid fit
     (Kabsch/SVD) of ``^R S_i -> ^G S_i`` is used instead, which averages the noise of all legs.
 
+    This is the reference implementation; :class:`StanceEstimator` gives the same pose (to
+    ~1e-15) for a stream of ticks at a fraction of the cost.
+
     Args:
         lengths: ``(6, 3)`` chain lengths; only the rows of ``legs`` are used (the others may hold
             anything, NaN included).
@@ -767,35 +1092,246 @@ def body_pose_from_stance(
     Raises:
         ValueError: invalid ``legs``, collinear feet, non-finite input or inconsistent lengths.
     """
-    try:
-        leg_list = [int(leg) for leg in legs]
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"legs must be a sequence of leg numbers 1..6, got {legs!r}") from exc
-    if any(not 1 <= leg <= NUM_LEGS for leg in leg_list):
-        raise ValueError(f"legs must be numbers 1..6, got {leg_list}")
-    if len(set(leg_list)) != len(leg_list):
-        raise ValueError(f"legs must be distinct, got {leg_list}")
-    if len(leg_list) < 3:
-        raise ValueError(f"need at least 3 stance legs to fix the body pose, got {leg_list}")
-    idx = np.asarray(leg_list, dtype=np.intp) - 1
-
+    leg_list, idx = _stance_index(legs)
     data = _leg_data(geometry)
-    len_all = np.asarray(lengths, dtype=np.float64)
-    feet_all = np.asarray(feet, dtype=np.float64)
-    for name, arr in (("lengths", len_all), ("feet", feet_all)):
-        if arr.shape != (NUM_LEGS, 3):
-            raise ValueError(f"{name} must have shape (6, 3), got {arr.shape}")
+    len_all, feet_all = _stance_arrays(lengths, feet)
     len_rows = _as_lengths(len_all[idx], data, idx)
-    ground = feet_all[idx]
-    if not np.isfinite(ground).all():
-        raise ValueError(f"feet of stance legs {leg_list} contain non-finite values: {ground.tolist()}")
-    if _collinear(ground):
-        raise ValueError(f"the feet of legs {leg_list} are collinear; the body pose is not determined")
-
+    ground = _stance_ground(feet_all, idx, leg_list)
     prev = _as_previous(previous)
     _, body = _fk_rows(len_rows, idx, data, None if prev is None else prev[idx])
-    if len(idx) > 3:
-        return _kabsch(body, ground)
-    origin = _trilaterate_above(ground, np.linalg.norm(body, axis=1))
-    rot = _nearest_rotation((ground - origin).T @ np.linalg.inv(body.T))
-    return homogeneous(rot, origin)
+    return _pose_matrix(*_GroundFit(ground).solve([(x, y, z) for x, y, z in body.tolist()]))
+
+
+# ---------------------------------------------------------------------------
+# Eq 5 tick after tick: warm-started leg forward kinematics
+# ---------------------------------------------------------------------------
+# Newton on omega = sin(psi) for the stance legs, started from the previous call's omega.  The
+# body moves a few millimetres per call, so a leg's angles move ~1e-3 rad and two or three steps
+# land on rounding (quadratic convergence: 1e-3 -> 1e-6 -> 1e-12 -> rounding).
+_WARM_MAX_STEPS = 6
+# Between two env steps the first Newton step is never below _WARM_STEP_TOL (the legs move
+# ~1e-3 rad), so its convergence test is skipped.
+_WARM_MIN_STEPS = 2
+# A step this small leaves an error of about its square: ~1e-16.
+_WARM_STEP_TOL = 1e-8
+# |g1| at the accepted point (m^2; g2 vanishes by construction); the length error is ~7 |g1|.
+_WARM_RESIDUAL_TOL = 1e-14
+# Warm results are trusted only this far (rad) beyond the U-joint limit, well inside the region
+# where Eq 6 has a single admissible root (the second one sits near |theta_1| = 90 deg).
+_WARM_ANGLE_MARGIN = 0.2
+
+
+class _Stance(NamedTuple):
+    """A validated set of stance legs and what the warm solve needs of them."""
+
+    legs: list[int]
+    idx: IndexArray  # 0-based rows
+    rows: list[int]  # the same, as Python ints
+    frames: list[tuple[float, ...]]  # per leg: its LCS axes (row-major 3x3) and origin in the RCS
+
+
+class _WarmConstants(NamedTuple):
+    """The geometry scalars of the warm solve, as Python floats."""
+
+    s: float
+    h_s: float
+    h_s2: float
+    half_const: float  # (d_U^2 + d_S^2 + h_U^2 + h_S^2) / 2
+    a_per_rho: float  # h_U / (d_U d_S)
+    inv_dd: float  # 1 / (d_U d_S)
+    quarter_inv_du: float  # 1 / (4 d_U)
+    c_min: float  # cos(theta_1) and cos(theta_2) bound of the trusted region
+    residual_tol: float  # on g1 / (d_U d_S)
+
+
+def _warm_constants(data: _LegData) -> _WarmConstants:
+    dd = data.d_u * data.d_s
+    return _WarmConstants(
+        s=data.s,
+        h_s=data.h_s,
+        h_s2=data.h_s * data.h_s,
+        half_const=0.5 * data.const,
+        a_per_rho=data.h_u / dd,
+        inv_dd=1.0 / dd,
+        quarter_inv_du=0.25 / data.d_u,
+        c_min=math.cos(min(data.u_limit + _WARM_ANGLE_MARGIN, 0.5 * math.pi)),
+        residual_tol=_WARM_RESIDUAL_TOL / dd,
+    )
+
+
+def _warm_leg(
+    l1: float, l2: float, l3: float, omega: float, k: _WarmConstants
+) -> tuple[float, float, float, float] | None:
+    """One leg's Eqs 4 and 6 by Newton from ``omega = sin(psi)`` near the solution.
+
+    With ``cos(psi) = +sqrt(1 - omega^2)`` and ``|theta_1| < 90 deg`` (the branch the quartic's
+    root filter keeps), g2 = 0 gives ``sin(theta_1) = e / cos(psi)`` with ``e = phi / (d_U rho)``,
+    and g1 / (d_U d_S) becomes one equation in ``omega``: ``G = a omega + cos(theta_1) - b`` with
+    ``a = h_U rho / (d_U d_S)``, ``b = u / (d_U d_S)``, ``cos^2(theta_1) = 1 - e^2 / (1 - omega^2)``
+    and ``G' = a - sin^2(theta_1) omega / (cos(theta_1) (1 - omega^2))``.
+
+    Python floats: the solve runs once per env step on at most six legs, where numpy's per-call
+    overhead, paid some seventy times, cost three times as much (measured after ``mj_step``).
+
+    Returns the foot ``(x, y, z)`` in the leg's LCS and the solved ``omega``, or None where the
+    result is not trusted (no convergence, lengths not reproduced, outside the single-root
+    region, or arithmetic out of its domain).
+    """
+    p = l1 - k.s
+    p2 = p * p
+    rho = math.sqrt(p2 + k.h_s2)
+    l2s, l3s = l2 * l2, l3 * l3
+    a = k.a_per_rho * rho
+    b = (0.5 * p2 + k.half_const - 0.25 * (l2s + l3s)) * k.inv_dd
+    e = (l2s - l3s) * k.quarter_inv_du / rho
+    e2 = e * e
+    step = math.inf
+    for step_no in range(_WARM_MAX_STEPS):
+        cp2 = 1.0 - omega * omega
+        s1s = e2 / cp2 if cp2 > 0.0 else 2.0
+        if not s1s < 1.0:  # |sin(theta_1)| >= 1 or |omega| >= 1 (or NaN): leave it to the quartic
+            return None
+        c1 = math.sqrt(1.0 - s1s)
+        slope = a - s1s * omega / (c1 * cp2)
+        if slope == 0.0:
+            return None
+        step = (a * omega + c1 - b) / slope
+        omega -= step
+        if step_no + 1 >= _WARM_MIN_STEPS and abs(step) <= _WARM_STEP_TOL:
+            break
+    cp2 = 1.0 - omega * omega
+    s1s = e2 / cp2 if cp2 > 0.0 else 2.0
+    if not (s1s < 1.0 and abs(step) <= _WARM_STEP_TOL):
+        return None
+    c1 = math.sqrt(1.0 - s1s)
+    cp = math.sqrt(cp2)
+    # theta_2 = psi - gamma with cos(gamma) = p / rho, sin(gamma) = h_S / rho, so
+    # rho cos(theta_2) = cp p + omega h_S and rho sin(theta_2) = omega p - cp h_S.
+    rho_c2 = cp * p + omega * k.h_s
+    # The residual of g1 (g2 = 0 by construction), and the single-root region.
+    if not (abs(a * omega + c1 - b) <= k.residual_tol and c1 >= k.c_min and rho_c2 >= k.c_min * rho):
+        return None
+    # Eq 4: ^iL S_i1 = l_i1 * (c1 c2, s2, -s1 c2), with s1 = e / cp.
+    l1_rho = l1 / rho
+    l1c2 = l1_rho * rho_c2
+    return l1c2 * c1, l1_rho * (omega * p - cp * k.h_s), -l1c2 * e / cp, omega
+
+
+class StanceEstimator:
+    """Eq 5 for a stream of control ticks: :func:`body_pose_from_stance` with memory.
+
+    Between two calls the legs move little, so each stance leg's forward kinematics (Eq 6) is
+    solved by a few Newton steps from its previous solution instead of the quartic's eigen-solve;
+    what depends only on the planted feet (their checks and half of the fit) is reused while the
+    footholds stay, and the fit's rotation starts from the previous one.  A leg falls back on the
+    quartic (the reference code, with its root choice and its errors) when it has no previous
+    solution (the first call after :meth:`reset`, a leg that was not in the stance at the
+    previous call) or when its Newton result fails the checks.  The pose agrees with
+    :func:`body_pose_from_stance` to rounding (~1e-15).
+
+    Call :meth:`reset` whenever the stream restarts (a new episode).
+    """
+
+    def __init__(self, geometry: RobotGeometry = DEFAULT_GEOMETRY) -> None:
+        self.geometry = geometry
+        self._data = _leg_data(geometry)
+        self._k = _warm_constants(self._data)
+        self._stances: dict[tuple[int, ...], _Stance] = {}
+        self._fit_key: tuple[tuple[int, ...], bytes] | None = None
+        self._fit: _GroundFit | None = None
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the previous solutions (the next call solves every leg by the quartic)."""
+        # sin(psi) of each leg at the previous call, or None where that call did not solve it.
+        self._omega: list[float | None] = [None] * NUM_LEGS
+        self._rotation: Mat3 | None = None  # the previous call's body orientation
+        #: Legs solved by the quartic so far (diagnostics: warm starts that did not take).
+        self.fallback_legs = 0
+
+    def estimate(self, lengths: FloatArray, feet: FloatArray, legs: Sequence[int] = (1, 3, 5)) -> FloatArray:
+        """Body pose ``^G_R T``: arguments, result and errors as :func:`body_pose_from_stance`."""
+        stance = self._stance(legs)
+        len_all, feet_all = _stance_arrays(lengths, feet)
+        body = self._feet_in_body(len_all, stance, feet_all)
+        rot, origin = self._ground_fit(feet_all, stance).solve(body, self._rotation)
+        self._rotation = rot  # only a start for the next fit: its result is checked
+        return _pose_matrix(rot, origin)
+
+    def _stance(self, legs: Sequence[int]) -> _Stance:
+        key = legs if isinstance(legs, tuple) else tuple(legs)
+        stance = self._stances.get(key)
+        if stance is None:
+            leg_list, idx = _stance_index(key)
+            data = self._data
+            frames = [tuple(data.rot[i].ravel().tolist() + data.trans[i].tolist()) for i in idx]
+            stance = _Stance(leg_list, idx, idx.tolist(), frames)
+            self._stances[key] = stance
+        return stance
+
+    def _ground_fit(self, feet_all: FloatArray, stance: _Stance) -> _GroundFit:
+        key = (tuple(stance.legs), feet_all.tobytes())
+        if key != self._fit_key or self._fit is None:
+            self._fit = _GroundFit(_stance_ground(feet_all, stance.idx, stance.legs))
+            self._fit_key = key
+        return self._fit
+
+    def _feet_in_body(self, len_all: FloatArray, stance: _Stance, feet_all: FloatArray) -> list[Vec3]:
+        """The RCS feet of the stance legs; updates the per-leg memory."""
+        lengths = len_all.tolist()
+        previous, self._omega = self._omega, [None] * NUM_LEGS  # stays so if a fallback raises
+        k, s = self._k, self._data.s
+        feet: list[Vec3] = []
+        omegas: list[float] = []
+        bad: list[int] = []
+        for j, (leg, frame) in enumerate(zip(stance.rows, stance.frames, strict=True)):
+            l1, l2, l3 = lengths[leg]
+            omega = previous[leg]
+            solved = None
+            # The quartic's requirements first (l_i1 > s, l_i2, l_i3 > 0; NaN fails them too).
+            if omega is not None and l1 > s and l2 > 0.0 and l3 > 0.0:
+                solved = _warm_leg(l1, l2, l3, omega, k)
+            if solved is None:
+                bad.append(j)
+                feet.append((0.0, 0.0, 0.0))
+                omegas.append(0.0)
+                continue
+            x, y, z, omega = solved
+            r00, r01, r02, r10, r11, r12, r20, r21, r22, t0, t1, t2 = frame
+            # ^R S_i1 = ^R_iL T ^iL S_i1
+            feet.append(
+                (
+                    r00 * x + r01 * y + r02 * z + t0,
+                    r10 * x + r11 * y + r12 * z + t1,
+                    r20 * x + r21 * y + r22 * z + t2,
+                )
+            )
+            omegas.append(omega)
+        if bad:
+            self._solve_by_quartic(len_all, stance, feet_all, bad, feet, omegas)
+        for leg, omega in zip(stance.rows, omegas, strict=True):
+            self._omega[leg] = omega
+        return feet
+
+    def _solve_by_quartic(
+        self,
+        len_all: FloatArray,
+        stance: _Stance,
+        feet_all: FloatArray,
+        bad: list[int],
+        feet: list[Vec3],
+        omegas: list[float],
+    ) -> None:
+        """The reference solve for the stance rows ``bad``, written into ``feet`` and ``omegas``."""
+        data = self._data
+        rows = len_all[stance.idx]
+        # The reference's checks, in its order, before its solve: the same error for bad input.
+        _as_lengths(rows, data, stance.idx)
+        self._ground_fit(feet_all, stance)
+        angles, solved = _fk_rows(rows[bad], stance.idx[bad], data, None)
+        # psi = theta_2 + gamma: only a start for the next call, so its rounding is irrelevant.
+        psi = angles[:, 1] + np.arctan2(data.h_s, rows[bad, 0] - data.s)
+        for j, (x, y, z), omega in zip(bad, solved.tolist(), np.sin(psi).tolist(), strict=True):
+            feet[j] = (x, y, z)
+            omegas[j] = omega
+        self.fallback_legs += len(bad)

@@ -7,6 +7,9 @@ poses are returned in the paper's frames (GCS/RCS) unless the name says
 
 from __future__ import annotations
 
+import math
+from typing import NamedTuple
+
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
@@ -15,6 +18,35 @@ from hexdoor_env import constants as C
 from hexdoor_env import frames
 
 FloatArray = NDArray[np.float64]
+
+
+class DataViews(NamedTuple):
+    """Arrays of one ``MjData``, looked up once.
+
+    Each ``data.qpos``-style attribute access builds a new numpy view of MjData's fixed buffers,
+    which the per-step code would otherwise pay a dozen times per step.
+    """
+
+    qpos: FloatArray
+    qvel: FloatArray
+    ctrl: FloatArray
+    sensordata: FloatArray
+    site_xpos: FloatArray
+    site_xmat: FloatArray
+    warning_number: NDArray[np.int32]
+
+    @classmethod
+    def of(cls, data: mujoco.MjData) -> DataViews:
+        """The views of ``data``."""
+        return cls(
+            data.qpos,
+            data.qvel,
+            data.ctrl,
+            data.sensordata,
+            data.site_xpos,
+            data.site_xmat,
+            data.warning.number,
+        )
 
 
 class HexdoorPhysics:
@@ -45,6 +77,11 @@ class HexdoorPhysics:
         self.ft_force_adr = int(force.adr[0])
         self.ft_torque_adr = int(torque.adr[0])
         self.length_sensor_adr = np.array([m.sensor(n).adr[0] for n in C.LENGTH_SENSORS])
+        # The per-step read-outs use slices where the ids are consecutive (views, not gathers).
+        self.length_sensors = _as_slice(self.length_sensor_adr)
+        self.actuators = _as_slice(self.actuator_ids)
+        self._nq_nv = m.nq + m.nv
+        self._gap_pairs = list(zip(self.tip_site_ids.tolist(), self.anchor_site_ids.tolist(), strict=True))
         self.door_qpos = int(m.joint(C.DOOR_HINGE).qposadr[0])
         self.handle_qpos = int(m.joint(C.HANDLE_HINGE).qposadr[0])
         self.bolt_qpos = int(m.joint(C.BOLT_SLIDE).qposadr[0]) if _has_joint(m, C.BOLT_SLIDE) else -1
@@ -59,14 +96,29 @@ class HexdoorPhysics:
         site_rot = d0.site_xmat[self.ft_site_id].reshape(3, 3)
         self.tool_com_rcs = site_rot.T @ (com_world - d0.site_xpos[self.ft_site_id])
 
+    def state_is_finite(self) -> bool:
+        """Whether ``qpos`` and ``qvel`` hold no NaN or infinity."""
+        v = self.views
+        return np.count_nonzero(np.isfinite(v.qpos)) + np.count_nonzero(np.isfinite(v.qvel)) == self._nq_nv
+
+    @property
+    def data(self) -> mujoco.MjData:
+        """The simulation state; assigning another ``MjData`` refreshes :attr:`views`."""
+        return self._data
+
+    @data.setter
+    def data(self, data: mujoco.MjData) -> None:
+        self._data = data
+        self.views = DataViews.of(data)
+
     # -- robot -----------------------------------------------------------
     def chain_lengths(self) -> FloatArray:
         """Measured chain lengths l_ij (m), shape (6, 3): the resolvers."""
-        return self.data.sensordata[self.length_sensor_adr].reshape(6, 3).copy()
+        return self.views.sensordata[self.length_sensors].reshape(6, 3).copy()
 
     def set_chain_length_targets(self, lengths: FloatArray) -> None:
         """Set the 18 servo set-points (m), shape (6, 3)."""
-        self.data.ctrl[self.actuator_ids] = np.asarray(lengths).ravel()
+        self.data.ctrl[self.actuators] = np.asarray(lengths).ravel()
 
     def body_pose(self) -> FloatArray:
         """True body pose ``^G_R T`` (4x4, GCS) from the free joint."""
@@ -77,14 +129,16 @@ class HexdoorPhysics:
 
     def body_height(self) -> float:
         """Body-centre height above the floor (m)."""
-        return float(self.data.qpos[self.root_qpos + 2])
+        return float(self.views.qpos[self.root_qpos + 2])
 
     def body_tilt(self) -> float:
         """Angle between the body's up axis and the world's (rad)."""
-        q = self.data.qpos[self.root_qpos + 3 : self.root_qpos + 7]
+        _, x, y, _ = self.views.qpos[self.root_qpos + 3 : self.root_qpos + 7].tolist()
         # z-component of the body z axis: 1 - 2(x^2 + y^2) for a unit quaternion (w, x, y, z).
-        up_z = 1.0 - 2.0 * (q[1] ** 2 + q[2] ** 2)
-        return float(np.arccos(np.clip(up_z, -1.0, 1.0)))
+        up_z = 1.0 - 2.0 * (x * x + y * y)
+        if up_z != up_z:  # NaN: what np.arccos gives (math.acos would raise)
+            return math.nan
+        return math.acos(min(max(up_z, -1.0), 1.0))
 
     def feet(self) -> FloatArray:
         """True foot centres S_i1 in the GCS, shape (6, 3)."""
@@ -92,13 +146,22 @@ class HexdoorPhysics:
 
     def feet_world(self) -> FloatArray:
         """True foot centres in the MuJoCo world, shape (6, 3)."""
-        return self.data.site_xpos[self.foot_site_ids].copy()
+        return self.views.site_xpos[self.foot_site_ids]  # a gather: already a copy
 
     def loop_gap(self) -> float:
         """Largest distance between the two halves of any S joint (m)."""
-        d = self.data
-        gaps = d.site_xpos[self.tip_site_ids] - d.site_xpos[self.anchor_site_ids]
-        return float(np.max(np.linalg.norm(gaps, axis=1)))
+        # Python floats on 12 pairs of 3-vectors: it runs every step, where numpy's per-call
+        # overhead would be the cost.  The max of the norms is the sqrt of the max squared norm
+        # (sqrt is monotonic), and a NaN gap makes the result NaN, as np.max would.
+        xpos = self.views.site_xpos.tolist()
+        worst = 0.0
+        for tip, anchor in self._gap_pairs:
+            (x1, y1, z1), (x2, y2, z2) = xpos[tip], xpos[anchor]
+            dx, dy, dz = x1 - x2, y1 - y2, z1 - z2
+            gap2 = dx * dx + dy * dy + dz * dz
+            if gap2 > worst or gap2 != gap2:
+                worst = gap2
+        return math.sqrt(worst)
 
     def tool_tip(self) -> FloatArray:
         """Tool end point Q in the GCS."""
@@ -106,7 +169,7 @@ class HexdoorPhysics:
 
     def ft_raw(self) -> tuple[FloatArray, FloatArray]:
         """MuJoCo's raw force and torque at the RCS-aligned sensor site."""
-        s = self.data.sensordata
+        s = self.views.sensordata
         return (
             s[self.ft_force_adr : self.ft_force_adr + 3].copy(),
             s[self.ft_torque_adr : self.ft_torque_adr + 3].copy(),
@@ -132,19 +195,26 @@ class HexdoorPhysics:
     # -- door --------------------------------------------------------------
     def door_angle(self) -> float:
         """Door opening angle (rad), 0 closed, positive open (away from the robot)."""
-        return float(self.data.qpos[self.door_qpos])
+        return float(self.views.qpos[self.door_qpos])
 
     def handle_angle(self) -> float:
         """Handle turn (rad), 0 at rest, positive turned down."""
-        return float(self.data.qpos[self.handle_qpos])
+        return float(self.views.qpos[self.handle_qpos])
 
     def bolt_retraction(self) -> float:
         """Latch bolt retraction (m), 0 fully out; 0 if the door has no latch."""
-        return float(self.data.qpos[self.bolt_qpos]) if self.bolt_qpos >= 0 else 0.0
+        return float(self.views.qpos[self.bolt_qpos]) if self.bolt_qpos >= 0 else 0.0
 
     def handle_axis(self) -> FloatArray:
         """Point on the handle axis at the lever's mid-plane, GCS (ground truth)."""
         return frames.point_world_to_gcs(self.data.site_xpos[self.handle_axis_site_id])
+
+
+def _as_slice(ids: NDArray[np.int64]) -> slice | NDArray[np.int64]:
+    """``ids`` as an equivalent slice if they are consecutive and ascending, else unchanged."""
+    if len(ids) and np.array_equal(ids, np.arange(ids[0], ids[0] + len(ids))):
+        return slice(int(ids[0]), int(ids[0]) + len(ids))
+    return ids
 
 
 def _has_joint(model: mujoco.MjModel, name: str) -> bool:
