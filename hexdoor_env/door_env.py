@@ -17,7 +17,7 @@ from hexdoor_env import constants as C
 from hexdoor_env import frames, kinematics
 from hexdoor_env.body_control import MassDamperParams
 from hexdoor_env.controller import BodyController, StepPlan
-from hexdoor_env.ft_sensor import GRAVITY, FTSensorModel
+from hexdoor_env.ft_sensor import FTSensorModel, SensorReadout, contact_wrench_floats
 from hexdoor_env.gait import GaitParams
 from hexdoor_env.geometry import DEFAULT_GEOMETRY, RobotGeometry
 from hexdoor_env.physics import HexdoorPhysics
@@ -231,7 +231,7 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
         self.physics: HexdoorPhysics | None = None
         self.scenario = Scenario()
         self._sensor_model = FTSensorModel()
-        self._readout = _SensorReadout(self._sensor_model)
+        self._readout = SensorReadout(self._sensor_model)
         self._sensor_rng = np.random.default_rng(0)
         self._last_wrench = np.zeros(6)
         self._saturated = False
@@ -535,7 +535,7 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
         pose = self._estimated_pose(lengths)
         wrench = _contact_wrench(physics, pose)
         if self._readout.model is not self._sensor_model:  # a new episode's sensor
-            self._readout = _SensorReadout(self._sensor_model)
+            self._readout = SensorReadout(self._sensor_model)
         reading, self._saturated = self._readout.measure(wrench, self._sensor_rng)
         self._last_wrench = np.array(reading)
         self._estimated = pose
@@ -631,32 +631,6 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
         }
 
 
-class _SensorReadout:
-    """``FTSensorModel.measure`` on six Python floats, its constants taken once per sensor.
-
-    The same arithmetic in the same order (so the same bits and the same random draws); it runs
-    every step, where building four small arrays and ``np.clip`` cost more than the maths.
-    """
-
-    def __init__(self, model: FTSensorModel) -> None:
-        self.model = model
-        self.bias = np.asarray(model.bias, dtype=np.float64).tolist()
-        self.std = [float(model.force_noise_std)] * 3 + [float(model.torque_noise_std)] * 3
-        self.limits = model.limits.tolist()
-
-    def measure(self, wrench: list[float], rng: np.random.Generator) -> tuple[list[float], bool]:
-        """The sensor's reading of ``wrench`` and whether any axis saturated."""
-        reading = []
-        saturated = False
-        for w, b, s, z, limit in zip(
-            wrench, self.bias, self.std, rng.standard_normal(6).tolist(), self.limits, strict=True
-        ):
-            noisy = w + b + s * z
-            saturated = saturated or abs(noisy) >= limit
-            reading.append(min(max(noisy, -limit), limit))  # np.clip, NaN included
-        return reading, saturated
-
-
 def _flat_setpoints(plan: StepPlan, as_memoryview: bool) -> FloatArray | memoryview:
     """The plan's chain-length set-points as one flat, C-ordered buffer (ticks x 18)."""
     flat = np.ascontiguousarray(plan.lengths).reshape(-1)
@@ -664,25 +638,13 @@ def _flat_setpoints(plan: StepPlan, as_memoryview: bool) -> FloatArray | memoryv
 
 
 def _contact_wrench(physics: HexdoorPhysics, pose: FloatArray) -> list[float]:
-    """:func:`hexdoor_env.ft_sensor.contact_wrench` of the current reading, believing ``pose``.
-
-    The same arithmetic, operation for operation (so the same bits), in Python floats:
-    ``np.cross`` alone costs ~30 us on two 3-vectors, and this runs every step.
-    """
+    """:func:`hexdoor_env.ft_sensor.contact_wrench_floats` of the current reading, believing ``pose``."""
     s = physics.views.sensordata
     a, b = physics.ft_force_adr, physics.ft_torque_adr
-    fx, fy, fz = s[a : a + 3].tolist()
-    tx, ty, tz = s[b : b + 3].tolist()
-    # weight = m R^T g with g = (0, -g, 0) in the GCS: m (-g) times R's second row.
-    m = physics.tool_mass
-    r10, r11, r12 = pose[1, :3].tolist()
-    wx, wy, wz = m * (r10 * -GRAVITY), m * (r11 * -GRAVITY), m * (r12 * -GRAVITY)
-    cx, cy, cz = physics.tool_com_rcs.tolist()
-    return [
-        -fx - wx,
-        -fy - wy,
-        -fz - wz,
-        -tx - (cy * wz - cz * wy),
-        -ty - (cz * wx - cx * wz),
-        -tz - (cx * wy - cy * wx),
-    ]
+    return contact_wrench_floats(
+        s[a : a + 3].tolist(),
+        s[b : b + 3].tolist(),
+        pose[1, :3].tolist(),
+        physics.tool_mass,
+        physics.tool_com_rcs.tolist(),
+    )

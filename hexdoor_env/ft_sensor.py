@@ -90,3 +90,60 @@ class FTSensorModel:
         limits = self.limits
         saturated = bool(np.any(np.abs(noisy) >= limits))
         return np.clip(noisy, -limits, limits), saturated
+
+
+# ---------------------------------------------------------------------------
+# The same two computations on Python floats, for the environment's per-step path
+# ---------------------------------------------------------------------------
+Floats = list[float]
+
+
+def contact_wrench_floats(
+    raw_force: Floats, raw_torque: Floats, rot_row_y: Floats, tool_mass: float, tool_com_rcs: Floats
+) -> Floats:
+    """:func:`contact_wrench` on Python floats, operation for operation (so the same bits).
+
+    ``rot_row_y`` is the second row of ``^G_R R`` (the weight ``m R^T g`` with
+    ``g = (0, -g, 0)`` is ``m (-g)`` times it).  It runs every env step, where ``np.cross``
+    on two 3-vectors alone costs ~30 us.
+    """
+    fx, fy, fz = raw_force
+    tx, ty, tz = raw_torque
+    r10, r11, r12 = rot_row_y
+    m = tool_mass
+    wx, wy, wz = m * (r10 * -GRAVITY), m * (r11 * -GRAVITY), m * (r12 * -GRAVITY)
+    cx, cy, cz = tool_com_rcs
+    return [
+        -fx - wx,
+        -fy - wy,
+        -fz - wz,
+        -tx - (cy * wz - cz * wy),
+        -ty - (cz * wx - cx * wz),
+        -tz - (cx * wy - cy * wx),
+    ]
+
+
+class SensorReadout:
+    """:meth:`FTSensorModel.measure` on six Python floats, the model's constants taken once.
+
+    The same arithmetic in the same order (so the same bits and the same random draws); it runs
+    every env step, where building four small arrays and ``np.clip`` cost more than the maths.
+    """
+
+    def __init__(self, model: FTSensorModel) -> None:
+        self.model = model
+        self.bias = np.asarray(model.bias, dtype=np.float64).tolist()
+        self.std = [float(model.force_noise_std)] * 3 + [float(model.torque_noise_std)] * 3
+        self.limits = model.limits.tolist()
+
+    def measure(self, wrench: Floats, rng: np.random.Generator) -> tuple[Floats, bool]:
+        """The sensor's reading of ``wrench`` and whether any axis saturated."""
+        reading = []
+        saturated = False
+        for w, b, s, z, limit in zip(
+            wrench, self.bias, self.std, rng.standard_normal(6).tolist(), self.limits, strict=True
+        ):
+            noisy = w + b + s * z
+            saturated = saturated or abs(noisy) >= limit
+            reading.append(min(max(noisy, -limit), limit))  # np.clip, NaN included
+        return reading, saturated

@@ -785,13 +785,13 @@ class HexDoorLocateDoorEnv(_PhaseEnv):
     | n_touches | 3 | latest touch events that define the plane (3: Eq. 9; more: least squares) |
     | end_on_estimate | False | end the episode at the first estimate, right or wrong |
     | success_angle_deg | 2.0 | deg, largest normal error that counts as success |
-    | touch_force, touch_release | 6.0, 3.0 | N, pulse threshold and release level (the expert's 6 N) |
+    | touch_force, touch_release | 6.0, 3.0 | N, pulse threshold and release level (20, 10 x the noise) |
     | touch_confirm_steps, touch_settle_steps | 2, 4 | steps, see :class:`TouchDetector` |
     | w_approach, w_touch, w_estimate, w_force, success_bonus | 10, 1, 10, 1, 100 | reward weights |
     | others | as ``HexDoor-v0`` | scenario_distribution, frame_skip, mass_damper, gait, force_limit, ... |
 
-    The default ``touch_force`` (the expert's) suits the paper's 0.3 N sensor noise; raise it
-    for noisier sensors (``ft_noise_std`` of a few N).
+    The default ``touch_force`` (6 N; the expert's own pulse threshold is 3.5 N) suits the paper's
+    0.3 N sensor noise; raise it for noisier sensors (``ft_noise_std`` of a few N).
 
     ## Version History
     - v0: first release.

@@ -70,7 +70,13 @@ class ExpertParams:
     rotation_gain: float = 2.0  # 1/s, P gain of the orientation loop
     position_tolerance: float = 0.004  # m, a free move has arrived
     rotation_tolerance: float = 0.004  # rad
-    touch_force: float = 6.0  # N, a force pulse against the motion (paper: "force pulse")
+    # N, a force pulse against the motion (paper: "force pulse").  3.5 N, not 6: a latched door
+    # gives its bolt play (~1 mm) at 4-6 N, and a first touch that misses it meets the strike
+    # at full speed (seed 1041 of the paper suite: 252-263 N, force_limit); 3.5 N is still
+    # 11 sigma of the paper suite's 0.3 N sensor noise.
+    touch_force: float = 3.5
+    tare_steps: int = 10  # steps held still at the start: the F/T bias and noise are measured
+    noise_sigmas: float = 5.0  # the pulse threshold is at least this many measured noise stds
     first_touch_max: float = 1.2  # m, give up finding the door after this forward travel
     backoff_lateral: float = 0.15  # m, O' is this far left of A (and as far back: Eq. 8)
     touch_raise: float = 0.10  # m, body raised for touches A, B: the rod clears the lever band
@@ -155,6 +161,8 @@ class ExpertPolicy:
         self._phase_start = 0.0
         self._script: Script | None = None
         self._script_started = False
+        self._ft_bias = np.zeros(6)
+        self.touch_threshold = self.params.touch_force
         self._obs = np.zeros(sum(OBSERVATION_STRUCTURE.values()))
         self._steps_since_landing = 0
 
@@ -248,8 +256,8 @@ class ExpertPolicy:
     # -- observation helpers --------------------------------------------------
     @property
     def wrench(self) -> FloatArray:
-        """Observed wrench of the environment on the tool (RCS)."""
-        return self._obs[_SLICES["ft_wrench"]]
+        """Observed wrench of the environment on the tool (RCS), less the bias measured at the tare."""
+        return self._obs[_SLICES["ft_wrench"]] - self._ft_bias
 
     @property
     def position(self) -> FloatArray:
@@ -391,7 +399,7 @@ class ExpertPolicy:
 
     def _pulse(self, axis: int, sign: float) -> Callable[[FloatArray], bool]:
         """Predicate: the wrench component ``axis`` times ``sign`` exceeds the touch force."""
-        threshold = self.params.touch_force
+        threshold = self.touch_threshold
         return lambda wrench: bool(sign * wrench[axis] > threshold)
 
     # -- the state machine -----------------------------------------------------
@@ -400,8 +408,29 @@ class ExpertPolicy:
         self._phase_start = self.time
         self.phase_log.append((round(self.time, 6), phase))
 
+    def _tare(self) -> Script:
+        """Hold still and measure the F/T sensor in free air: its bias and its noise.
+
+        The real robot tares its sensor before a task; here the mean reading of
+        ``tare_steps`` steps is the bias (subtracted from every later reading) and the
+        largest per-axis force std sets the pulse threshold to
+        ``max(touch_force, noise_sigmas * std)``, so a noisy sensor does not fire false touches.
+        """
+        p = self.params
+        readings = []
+        for _ in range(max(p.tare_steps, 0)):
+            readings.append(self._obs[_SLICES["ft_wrench"]].copy())
+            yield np.zeros(6)
+        if len(readings) >= 2:
+            arr = np.array(readings)
+            self._ft_bias = arr.mean(axis=0)
+            noise = float(arr[:, :3].std(axis=0, ddof=1).max())
+            self.touch_threshold = max(p.touch_force, p.noise_sigmas * noise)
+        self.estimates.update(ft_bias=self._ft_bias.copy(), touch_threshold=self.touch_threshold)
+
     def _run(self, start: str = "locate_door") -> Script:
         try:
+            yield from self._tare()
             if start == "locate_door":
                 yield from self._locate_door()
                 yield from self._align()

@@ -366,7 +366,7 @@ def test_sensor_readout_and_wrench_are_bit_identical() -> None:
         if k % 7 == 0:
             wrench[k % 6] = np.nan
         expected, saturated = model.measure(wrench, np.random.default_rng(k))
-        got, got_saturated = door_env._SensorReadout(model).measure(wrench.tolist(), np.random.default_rng(k))
+        got, got_saturated = ft_sensor.SensorReadout(model).measure(wrench.tolist(), np.random.default_rng(k))
         assert np.array(got).tobytes() == expected.tobytes() and got_saturated == saturated
     env = make_env()
     env.reset(seed=4)
