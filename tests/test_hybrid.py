@@ -94,3 +94,19 @@ def test_pure_expert_outside_the_phase_and_corrected_inside(tmp_path: Path) -> N
         obs, *_ = env.step(action)
     assert hybrid.learned_steps == 10 and differ == 10
     env.close()
+
+
+def test_the_shipped_residual_model_drives_the_handle_phase() -> None:
+    """models/locate_handle_residual_ppo (docs/learning.md) loads and acts through the hybrid policy."""
+    path = Path(__file__).resolve().parents[1] / "models" / "locate_handle_residual_ppo" / "best_model.zip"
+    hybrid = HybridPolicy(path)
+    assert hybrid.vecnormalize is not None and hybrid.scale == pytest.approx(0.3)
+    env = gym.make("HexDoorLocateHandle-v0")
+    obs, _ = env.reset(seed=0)
+    hybrid.warm_start("locate_handle", obs, env.unwrapped.expert_handover())  # type: ignore[attr-defined]
+    for _ in range(3):
+        action = hybrid.act(obs)
+        assert action.shape == (6,) and np.all(np.abs(action) <= 1.0)
+        obs, *_ = env.step(action)
+    assert hybrid.learned_steps == 3
+    env.close()
