@@ -30,7 +30,8 @@ Run ``python -m bench.bench_env [--json PATH] [--seconds S]``.  In one process, 
    machine shared with other work the speed-up measures the load as much as the env.
 
 The repeats of the single-core cases are interleaved, so that a slow phase of the machine hits every case
-alike; medians are reported.  Machines vary: the CPU speed of these shared machines changes by up to
+alike, and the order of the cases rotates from repeat to repeat, so that no case always runs right after
+the raw loop; medians are reported.  Machines vary: the CPU speed of these shared machines changes by up to
 about 1.7x between runs, so only the ratios measured in one run mean anything, never the absolute
 steps/s.  Absolute numbers of one run can be compared with ``bench.bench_scene`` only when both ran in
 the same process (``python -m bench.run_all``).
@@ -476,9 +477,12 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     raw_steps = env_steps * frame_skip
 
     raw_runs: list[float] = []
-    for _ in range(args.repeats):
+    for rep in range(args.repeats):
         raw_runs.append(raw_run(cases[0].env, raw_steps))
-        for case in cases:
+        # Rotate the order each repeat: the case right after the raw loop was measured ~5-10 %
+        # slower (caches), and a fixed order handed that penalty to the same case every time.
+        shift = rep % len(cases)
+        for case in cases[shift:] + cases[:shift]:
             case.runs.append(env_run(case, env_steps))
     raw = float(statistics.median(raw_runs))
     env_result: dict[str, dict[str, Any]] = {}
