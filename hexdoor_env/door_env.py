@@ -38,6 +38,19 @@ OBSERVATION_STRUCTURE: dict[str, int] = {
 }
 OBSERVATION_SIZE = sum(OBSERVATION_STRUCTURE.values())
 
+
+def _observation_slices() -> dict[str, slice]:
+    slices: dict[str, slice] = {}
+    start = 0
+    for name, size in OBSERVATION_STRUCTURE.items():
+        slices[name] = slice(start, start + size)
+        start += size
+    return slices
+
+
+#: Where each part of :data:`OBSERVATION_STRUCTURE` sits in the flat observation.
+OBSERVATION_SLICES: dict[str, slice] = _observation_slices()
+
 _GRAVITY_WORLD_Z = -9.81  # m/s^2, the world's gravity is (0, 0, -9.81)
 _Force = tuple[float, float, float]  # a force 3-vector as Python floats
 _SETTLE_TICKS = 300  # 0.3 s of standing before the episode starts

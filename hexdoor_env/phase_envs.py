@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 
 from hexdoor_env import constants as C
 from hexdoor_env.body_control import MassDamperParams
-from hexdoor_env.door_env import OBSERVATION_STRUCTURE, HexDoorEnv
+from hexdoor_env.door_env import OBSERVATION_SLICES, HexDoorEnv
 from hexdoor_env.gait import GaitParams
 from hexdoor_env.geometry import DEFAULT_GEOMETRY, RobotGeometry
 from hexdoor_env.scenario import Scenario, ScenarioDistribution, paper_distribution
@@ -80,12 +80,6 @@ _HANDLE_SEARCH_MARGIN = 0.05  # m
 #: cut the reference policy off.
 LOCATE_DOOR_STEPS = 4000
 
-_SLICES: dict[str, slice] = {}
-_start = 0
-for _name, _size in OBSERVATION_STRUCTURE.items():
-    _SLICES[_name] = slice(_start, _start + _size)
-    _start += _size
-del _start, _name, _size
 
 # Geoms of the wall around the opening (named in hexdoor_env/scene.py, world_static()); the
 # wall's robot-side face is the door plane x = 0, so a touch on it is as good as one on the leaf.
@@ -315,9 +309,10 @@ class TouchDetector:
 
     def update(self, obs: FloatArray) -> bool:
         """Feed one observation; True when a new touch event is confirmed at this step."""
-        feet_down = bool(obs[_SLICES["gait_phase"]][0] > 0.5)
+        feet_down = bool(obs[OBSERVATION_SLICES["gait_phase"]][0] > 0.5)
         self._feet_down = self._feet_down + 1 if feet_down else 0
-        force = float(np.linalg.norm(obs[_SLICES["ft_wrench"]][:3]))
+        wrench = obs[OBSERVATION_SLICES["ft_wrench"]]
+        force = float(np.linalg.norm(wrench[:3]))
         self._since_touch += 1
         if self.active:
             if feet_down:  # a swinging tripod's shake says nothing about the contact
@@ -326,7 +321,7 @@ class TouchDetector:
                     self.active, self._above = False, 0
             return False
         # While a tripod swings, only the backward push of a forward touch counts as a pulse.
-        pulse = force > self.force if feet_down else float(obs[_SLICES["ft_wrench"]][2]) > self.force
+        pulse = force > self.force if feet_down else float(wrench[2]) > self.force
         self._above = self._above + 1 if pulse else 0
         if not feet_down:
             touched = self._above >= self.confirm_steps or force > self.swing_force
@@ -342,10 +337,11 @@ class TouchDetector:
 
 def observed_tool_tip(obs: FloatArray, geometry: RobotGeometry = DEFAULT_GEOMETRY) -> FloatArray:
     """Tool tip Q in the odometry GCS from the observation's body pose (the robot knows its tool)."""
-    cols = obs[_SLICES["body_orientation"]]
+    cols = obs[OBSERVATION_SLICES["body_orientation"]]
     x, y = cols[:3], cols[3:]
     rot = np.stack([x, y, np.cross(x, y)], axis=1)
-    return np.asarray(obs[_SLICES["body_position"]] + rot @ geometry.tool_tip_rcs, dtype=np.float64)
+    position = obs[OBSERVATION_SLICES["body_position"]]
+    return np.asarray(position + rot @ geometry.tool_tip_rcs, dtype=np.float64)
 
 
 def fit_plane_normal(points: FloatArray, min_spread: float = 0.01) -> FloatArray | None:
@@ -598,7 +594,7 @@ class HexDoorLocateHandleEnv(_PhaseEnv):
         horizon_s = LOCATE_HANDLE_STEPS * frame_skip * 1e-3
         self.expert_overrides: dict[str, Any] = {
             "search_range": hi + _HANDLE_SEARCH_MARGIN,
-            "phase_timeout": {"locate_handle": horizon_s, "open_door": 40.0, "walk_through": 90.0},
+            "phase_timeout": {"locate_handle": horizon_s},
         }
         self.approach = tuple(approach)
         if not self.approach or not set(self.approach) <= {"lever", "neck"}:

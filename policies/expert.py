@@ -39,18 +39,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hexdoor_env.body_control import MassDamperParams, rotation_vectors_to_matrices
-from hexdoor_env.door_env import OBSERVATION_STRUCTURE
+from hexdoor_env.door_env import OBSERVATION_SIZE, OBSERVATION_SLICES
 from hexdoor_env.frames import rot_x, rot_y
 from hexdoor_env.geometry import DEFAULT_GEOMETRY, RobotGeometry
 
 FloatArray = NDArray[np.float64]
 Script = Generator[FloatArray, FloatArray, Any]
 
-_SLICES: dict[str, slice] = {}
-_start = 0
-for _name, _size in OBSERVATION_STRUCTURE.items():
-    _SLICES[_name] = slice(_start, _start + _size)
-    _start += _size
 
 PHASES = ("locate_door", "align", "locate_handle", "open_door", "walk_through", "done", "stopped")
 
@@ -163,7 +158,7 @@ class ExpertPolicy:
         self._script_started = False
         self._ft_bias = np.zeros(6)
         self.touch_threshold = self.params.touch_force
-        self._obs = np.zeros(sum(OBSERVATION_STRUCTURE.values()))
+        self._obs = np.zeros(OBSERVATION_SIZE)
         self._steps_since_landing = 0
 
     def act(self, obs: FloatArray) -> FloatArray:
@@ -201,9 +196,13 @@ class ExpertPolicy:
         phases 1-2 leave behind; the robot is taken to stand aligned at the pose of ``obs``
         (the ``aligned_start`` of Eq. 15).  ``param_overrides`` replace fields of
         :class:`ExpertParams` for this and later episodes (e.g. ``search_range`` for a
-        handle farther away than the paper's door allows).
+        handle farther away than the paper's door allows); a ``phase_timeout`` override
+        changes only the phases it names.
         """
         if param_overrides:
+            timeouts = param_overrides.pop("phase_timeout", None)
+            if timeouts is not None:  # a partial dict: the phases it names, the others unchanged
+                param_overrides["phase_timeout"] = {**self.params.phase_timeout, **timeouts}
             self.params = replace(self.params, **param_overrides)
         self.reset()
         if phase == "locate_door":
@@ -257,24 +256,24 @@ class ExpertPolicy:
     @property
     def wrench(self) -> FloatArray:
         """Observed wrench of the environment on the tool (RCS), less the bias measured at the tare."""
-        return self._obs[_SLICES["ft_wrench"]] - self._ft_bias
+        return self._obs[OBSERVATION_SLICES["ft_wrench"]] - self._ft_bias
 
     @property
     def position(self) -> FloatArray:
         """Estimated body position (odometry GCS)."""
-        return self._obs[_SLICES["body_position"]].copy()
+        return self._obs[OBSERVATION_SLICES["body_position"]].copy()
 
     @property
     def rotation(self) -> FloatArray:
         """Estimated body orientation ``^G_R R``."""
-        cols = self._obs[_SLICES["body_orientation"]]
+        cols = self._obs[OBSERVATION_SLICES["body_orientation"]]
         x, y = cols[:3], cols[3:]
         return np.stack([x, y, np.cross(x, y)], axis=1)
 
     @property
     def all_feet_down(self) -> bool:
         """True while no tripod is in the air."""
-        return bool(self._obs[_SLICES["gait_phase"]][0] > 0.5)
+        return bool(self._obs[OBSERVATION_SLICES["gait_phase"]][0] > 0.5)
 
     def tool_tip(self) -> FloatArray:
         """Tool end point Q in the odometry GCS (the robot knows its own tool)."""
@@ -391,7 +390,7 @@ class ExpertPolicy:
         target = self.position
         settled = 0
         for _ in range(max_steps):
-            offsets = self._obs[_SLICES["foot_offsets"]]
+            offsets = self._obs[OBSERVATION_SLICES["foot_offsets"]]
             settled = settled + 1 if self.all_feet_down and np.max(offsets) < 0.025 else 0
             if settled >= 5:
                 return
@@ -419,7 +418,7 @@ class ExpertPolicy:
         p = self.params
         readings = []
         for _ in range(max(p.tare_steps, 0)):
-            readings.append(self._obs[_SLICES["ft_wrench"]].copy())
+            readings.append(self._obs[OBSERVATION_SLICES["ft_wrench"]].copy())
             yield np.zeros(6)
         if len(readings) >= 2:
             arr = np.array(readings)

@@ -34,20 +34,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from hexdoor_env.door_env import OBSERVATION_STRUCTURE
+from hexdoor_env.door_env import OBSERVATION_SLICES
 from train.residual import ResidualPolicy, _run_config
 
 __all__ = ["ENV_VAR", "HybridPolicy", "observation_in_frame", "policy_from_env"]
 
 FloatArray = NDArray[np.float64]
 ENV_VAR = "HEXDOOR_HYBRID_MODEL"
-
-_SLICES: dict[str, slice] = {}
-_start = 0
-for _name, _size in OBSERVATION_STRUCTURE.items():
-    _SLICES[_name] = slice(_start, _start + _size)
-    _start += _size
-del _start, _name, _size
 
 
 def observation_in_frame(obs: FloatArray, rotation: FloatArray, origin: FloatArray) -> FloatArray:
@@ -58,12 +51,12 @@ def observation_in_frame(obs: FloatArray, rotation: FloatArray, origin: FloatArr
     """
     out = np.array(obs, dtype=np.float64)
     rt = np.asarray(rotation, dtype=np.float64).T
-    pos = _SLICES["body_position"]
+    pos = OBSERVATION_SLICES["body_position"]
     out[pos] = rt @ (out[pos] - origin)
-    ori = _SLICES["body_orientation"]
+    ori = OBSERVATION_SLICES["body_orientation"]
     cols = out[ori].reshape(2, 3)  # the body's X and Y axes, each a column of ^G_R R
     out[ori] = (cols @ rt.T).ravel()
-    vel = _SLICES["body_velocity"]
+    vel = OBSERVATION_SLICES["body_velocity"]
     v = out[vel].reshape(2, 3)  # (v, w) in the GCS
     out[vel] = (v @ rt.T).ravel()
     return out
@@ -112,10 +105,7 @@ class HybridPolicy(ResidualPolicy):
             return proposal
         if self._frame is None:
             # The phase env's odometry frame: the estimated pose where the phase begins.
-            cols = obs[_SLICES["body_orientation"]]
-            x, y = cols[:3], cols[3:]
-            rotation = np.stack([x, y, np.cross(x, y)], axis=1)
-            self._frame = (rotation, obs[_SLICES["body_position"]].copy())
+            self._frame = (self.expert.rotation, self.expert.position)  # decoded from this obs
         self.learned_steps += 1
         return self._corrected(observation_in_frame(obs, *self._frame), proposal)
 
