@@ -61,7 +61,7 @@ class ExpertParams:
     touch_speed: float = 0.02  # m/s, guarded moves towards a contact
     first_touch_speed: float = 0.03  # m/s, the first touch, where the door distance is unknown
     turn_rate: float = 0.20  # rad/s, body rotation while aligning
-    position_gain: float = 2.0  # 1/s, P gain of the position loop
+    position_gain: float = 3.0  # 1/s, P gain of the position loop
     rotation_gain: float = 2.0  # 1/s, P gain of the orientation loop
     position_tolerance: float = 0.004  # m, a free move has arrived
     rotation_tolerance: float = 0.004  # rad
@@ -72,21 +72,25 @@ class ExpertParams:
     touch_force: float = 3.5
     tare_steps: int = 10  # steps held still at the start: the F/T bias and noise are measured
     noise_sigmas: float = 5.0  # the pulse threshold is at least this many measured noise stds
+    # m/s, guarded approach while a tripod is in the air (0: stop and wait).  Keeping the body
+    # moving also keeps the gait's footholds right: a body stopped mid-swing leaves the landed
+    # tripod ahead of it, and the gait re-centres it with a third swing.
+    swing_speed: float = 0.01
     first_touch_max: float = 1.2  # m, give up finding the door after this forward travel
     backoff_lateral: float = 0.15  # m, O' is this far left of A (and as far back: Eq. 8)
     touch_raise: float = 0.10  # m, body raised for touches A, B: the rod clears the lever band
     backoff_down: float = 0.20  # m, O'' is this far below B (and as far back): rod under the band
     align_tool_clearance: float = 0.10  # m, tool tip to door plane after aligning
     gap_backoff: float = 0.02  # m, back-off after touching the door: rod centre ~3 cm off the face
-    search_step: float = 0.20  # m, longest sideways move of one search cycle (tool workspace)
-    search_speed: float = 0.04  # m/s, sideways guarded move in the door-lever gap
+    search_step: float = 0.25  # m, longest sideways move of one search cycle (tool workspace)
+    search_speed: float = 0.05  # m/s, sideways guarded move in the door-lever gap
     search_range: float = 0.85  # m, sideways search limit from the aligned start in each direction
     lever_backoff: float = 0.05  # m, FG': back from the neck contact, shorter than a lever
     drop_max: float = 0.07  # m, downward search depth before "no handle here"
     rod_radius: float = DEFAULT_GEOMETRY.tool_rod_radius  # m, the robot knows its tool
     handle_neck_radius: float = 0.012  # m, assumed typical lever handle (Eq. 17 offsets)
     handle_lever_radius: float = 0.011  # m, assumed typical lever handle
-    turn_speed: float = 0.02  # m/s along the arc of Eq. (18)
+    turn_speed: float = 0.03  # m/s along the arc of Eq. (18)
     turn_max_angle: float = 1.0  # rad, give up turning beyond this (the stop is felt before)
     end_stop_force: float = 42.0  # N, |(F_x, F_y)| that means the handle reached its end stop
     press_depth: float = 0.006  # m, the arc target sits this far inside the lever (keeps contact)
@@ -96,8 +100,8 @@ class ExpertParams:
     blocked_force: float = 120.0  # N, F_z while pushing that means the door is blocked
     release_height: float = 0.08  # m, h of Eq. (19): over the handle top
     door_hold_speed: float = 0.012  # m/s, forward creep that keeps the tool on the door (Eq. 20)
-    door_side_speed: float = 0.04  # m/s, moves along the door with the tool on it (Eqs 19-20)
-    walk_speed: float = 0.06  # m/s through the doorway
+    door_side_speed: float = 0.06  # m/s, moves along the door with the tool on it (Eqs 19-20)
+    walk_speed: float = 0.08  # m/s through the doorway
     walk_tool_clearance: float = 0.03  # m, tool tip above the lever top while walking through
     walk_margin: float = 0.45  # m, extra forward walk past Eq. (21)'s distance (unknown wall thickness)
     phase_timeout: dict[str, float] = field(
@@ -368,11 +372,6 @@ class ExpertPolicy:
             if travelled >= max_distance:
                 return None
             self._check_timeout()
-            if self._steps_since_landing < 3:
-                # Never run into a contact with a tripod in the air: a swing shakes the body,
-                # and the shake against a rigid contact reads hundreds of newtons.
-                yield self._action(np.zeros(3))
-                continue
             offset = self.position - start
             perpendicular = offset - (offset @ direction) * direction
             along = (
@@ -380,6 +379,10 @@ class ExpertPolicy:
                 if travelled >= fast_for
                 else min(p.travel_speed, max(speed, 2.0 * (fast_for - travelled)))
             )
+            if self._steps_since_landing < 3:
+                # A swing shakes the body, and the shake against a rigid contact reads hundreds
+                # of newtons: with a tripod in the air the approach slows to swing_speed.
+                along = min(along, p.swing_speed)
             velocity = along * direction - p.position_gain * perpendicular
             if bias is not None:
                 velocity = velocity + bias
@@ -647,8 +650,16 @@ class ExpertPolicy:
         right, up, forward = self._door_axes()
         side = self.handle_side
         hold = forward * p.door_hold_speed
-        # Eq. (19): up over the handle, keeping the tool pressed on the door.
-        target = self.position + up * p.release_height
+        # Walk with the vertical rod's tip above the lever, so the tool sliding along the opening
+        # leaf cannot catch the handle near the free edge.
+        tip_above_body = float(self.rotation @ self.geometry.tool_tip_rcs @ up)
+        lever_top = float(self.handle_origin @ up) + p.handle_lever_radius
+        home_height = lever_top + p.rod_radius + p.walk_tool_clearance - tip_above_body
+        # Eq. (19): up over the handle, keeping the tool pressed on the door; at least to the
+        # walking height, so the walk needs no rise while the tool slides on the leaf (a rise
+        # against the leaf makes friction pulses that fire the touch reflex step after step).
+        rise = max(p.release_height, home_height - float(self.position @ up))
+        target = self.position + up * rise
         yield from self._creep_to(target, hold)
         # Eq. (20): sideways until the robot's handle-side edge lines up with the handle.
         width = self.geometry.robot_width
@@ -659,11 +670,6 @@ class ExpertPolicy:
         rear_foot = self.position + self.rotation @ self.geometry.home_feet_rcs[3]  # foot 4
         distance = self._plane_distance(rear_foot) + self.geometry.robot_length + p.walk_margin
         start = self.position
-        # Walk with the vertical rod's tip above the lever, so the tool sliding along the opening
-        # leaf cannot catch the handle near the free edge.
-        tip_above_body = float(self.rotation @ self.geometry.tool_tip_rcs @ up)
-        lever_top = float(self.handle_origin @ up) + p.handle_lever_radius
-        home_height = lever_top + p.rod_radius + p.walk_tool_clearance - tip_above_body
         while float((self.position - start) @ forward) < distance:
             self._check_timeout()
             offset = self.position - start

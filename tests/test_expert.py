@@ -122,3 +122,27 @@ def test_expert_predict_is_batched_like_an_sb3_model() -> None:
         actions, _ = expert.predict(obs, episode_start=np.zeros(2, dtype=bool))
     assert np.all(np.abs(actions) <= 1.0)
     venv.close()
+
+
+def _standing_observation() -> np.ndarray:
+    """An observation of the robot at the odometry origin, upright, all feet down, no force."""
+    from hexdoor_env.door_env import OBSERVATION_SIZE, OBSERVATION_SLICES
+
+    obs = np.zeros(OBSERVATION_SIZE)
+    obs[OBSERVATION_SLICES["body_orientation"]] = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0]
+    obs[OBSERVATION_SLICES["gait_phase"]][0] = 1.0
+    return obs
+
+
+@pytest.mark.parametrize("swinging", [False, True])
+def test_guarded_move_slows_to_swing_speed_while_a_tripod_is_in_the_air(swinging: bool) -> None:
+    policy = ExpertPolicy()
+    policy._obs = _standing_observation()
+    policy._steps_since_landing = 0 if swinging else 10
+    forward = np.array([0.0, 0.0, -1.0])
+    move = policy._guarded(forward, 0.5, lambda wrench: False)
+    action = next(move)
+    speed = -action[2] * policy.mass_damper.max_speed  # body speed along the move (m/s)
+    expected = policy.params.swing_speed if swinging else policy.params.touch_speed
+    assert speed == pytest.approx(expected)
+    assert np.allclose(action[[0, 1, 3, 4, 5]], 0.0)
