@@ -270,9 +270,11 @@ class ExpertPolicy:
     @property
     def rotation(self) -> FloatArray:
         """Estimated body orientation ``^G_R R``."""
-        cols = self._obs[OBSERVATION_SLICES["body_orientation"]]
-        x, y = cols[:3], cols[3:]
-        return np.stack([x, y, np.cross(x, y)], axis=1)
+        x0, x1, x2, y0, y1, y2 = self._obs[OBSERVATION_SLICES["body_orientation"]].tolist()
+        # z = x cross y, written out (np.cross is most of the expert's cost per step), the same
+        # products and differences np.cross computes, so the result is bit-identical.
+        z0, z1, z2 = x1 * y2 - x2 * y1, x2 * y0 - x0 * y2, x0 * y1 - x1 * y0
+        return np.array([[x0, y0, z0], [x1, y1, z1], [x2, y2, z2]])
 
     @property
     def all_feet_down(self) -> bool:

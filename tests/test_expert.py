@@ -146,3 +146,17 @@ def test_guarded_move_slows_to_swing_speed_while_a_tripod_is_in_the_air(swinging
     expected = policy.params.swing_speed if swinging else policy.params.touch_speed
     assert speed == pytest.approx(expected)
     assert np.allclose(action[[0, 1, 3, 4, 5]], 0.0)
+
+
+def test_rotation_from_the_observation_matches_numpy_cross_bit_for_bit() -> None:
+    from hexdoor_env.door_env import OBSERVATION_SLICES
+
+    rng = np.random.default_rng(7)
+    policy = ExpertPolicy()
+    for _ in range(50):
+        q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+        obs = _standing_observation()
+        obs[OBSERVATION_SLICES["body_orientation"]] = np.concatenate([q[:, 0], q[:, 1]])
+        policy._obs = obs
+        expected = np.stack([q[:, 0], q[:, 1], np.cross(q[:, 0], q[:, 1])], axis=1)
+        assert np.array_equal(policy.rotation, expected)
