@@ -59,9 +59,6 @@ class BodyController:
         self.body = MassDamper(mass_damper)
         self.gait = TripodGait(geometry, gait)
         self.dt = self.body.params.dt
-        # Built once: RobotGeometry builds these arrays on every access.
-        self._stroke_min = geometry.stroke_min
-        self._stroke_max = geometry.stroke_max
         self.reset()
 
     def reset(self) -> None:
@@ -96,7 +93,7 @@ class BodyController:
 
     def _clip_to_strokes(self, lengths: FloatArray) -> FloatArray:
         """``np.clip`` to the strokes (as np.clip computes it, at a fraction of its overhead)."""
-        return np.minimum(np.maximum(lengths, self._stroke_min), self._stroke_max)
+        return np.minimum(np.maximum(lengths, self.geometry.stroke_min), self.geometry.stroke_max)
 
     def stop_body(self, plan: StepPlan, tick: int) -> None:
         """Hold the body at the pose of ``tick`` for the rest of the step (a touch reflex).

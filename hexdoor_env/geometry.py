@@ -196,12 +196,12 @@ class RobotGeometry:
         l_ups = np.sqrt(p**2 + (self.h_s - self.h_u) ** 2 + (self.d_s - self.d_u) ** 2)
         return np.stack([l1, l_ups, l_ups], axis=1)
 
-    @property
+    @cached_property
     def stroke_min(self) -> FloatArray:
         """Lower stroke limit of each chain, shape (6, 3)."""
         return np.tile([self.stroke_up[0], self.stroke_ups[0], self.stroke_ups[0]], (NUM_LEGS, 1))
 
-    @property
+    @cached_property
     def stroke_max(self) -> FloatArray:
         """Upper stroke limit of each chain, shape (6, 3)."""
         return np.tile([self.stroke_up[1], self.stroke_ups[1], self.stroke_ups[1]], (NUM_LEGS, 1))
