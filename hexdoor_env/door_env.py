@@ -51,6 +51,18 @@ def _observation_slices() -> dict[str, slice]:
 #: Where each part of :data:`OBSERVATION_STRUCTURE` sits in the flat observation.
 OBSERVATION_SLICES: dict[str, slice] = _observation_slices()
 
+
+def observed_rotation(obs: FloatArray) -> FloatArray:
+    """The body orientation ``^G_R R`` an observation carries (its first two columns, and their cross).
+
+    The third column is ``x cross y`` written out (np.cross costs more than the rest), the same
+    products and differences ``np.cross`` computes, so the result is bit-identical to it.
+    """
+    x0, x1, x2, y0, y1, y2 = obs[OBSERVATION_SLICES["body_orientation"]].tolist()
+    z0, z1, z2 = x1 * y2 - x2 * y1, x2 * y0 - x0 * y2, x0 * y1 - x1 * y0
+    return np.array([[x0, y0, z0], [x1, y1, z1], [x2, y2, z2]])
+
+
 _GRAVITY_WORLD_Z = -9.81  # m/s^2, the world's gravity is (0, 0, -9.81)
 _Force = tuple[float, float, float]  # a force 3-vector as Python floats
 _SETTLE_TICKS = 300  # 0.3 s of standing before the episode starts

@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 
 from hexdoor_env import constants as C
 from hexdoor_env.body_control import MassDamperParams
-from hexdoor_env.door_env import OBSERVATION_SLICES, HexDoorEnv
+from hexdoor_env.door_env import OBSERVATION_SLICES, HexDoorEnv, observed_rotation
 from hexdoor_env.gait import GaitParams
 from hexdoor_env.geometry import DEFAULT_GEOMETRY, RobotGeometry
 from hexdoor_env.scenario import Scenario, ScenarioDistribution, paper_distribution
@@ -337,9 +337,7 @@ class TouchDetector:
 
 def observed_tool_tip(obs: FloatArray, geometry: RobotGeometry = DEFAULT_GEOMETRY) -> FloatArray:
     """Tool tip Q in the odometry GCS from the observation's body pose (the robot knows its tool)."""
-    cols = obs[OBSERVATION_SLICES["body_orientation"]]
-    x, y = cols[:3], cols[3:]
-    rot = np.stack([x, y, np.cross(x, y)], axis=1)
+    rot = observed_rotation(obs)
     position = obs[OBSERVATION_SLICES["body_position"]]
     return np.asarray(position + rot @ geometry.tool_tip_rcs, dtype=np.float64)
 

@@ -39,7 +39,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hexdoor_env.body_control import MassDamperParams, rotation_vectors_to_matrices
-from hexdoor_env.door_env import OBSERVATION_SIZE, OBSERVATION_SLICES
+from hexdoor_env.door_env import OBSERVATION_SIZE, OBSERVATION_SLICES, observed_rotation
 from hexdoor_env.frames import rot_x, rot_y
 from hexdoor_env.geometry import DEFAULT_GEOMETRY, RobotGeometry
 
@@ -270,11 +270,7 @@ class ExpertPolicy:
     @property
     def rotation(self) -> FloatArray:
         """Estimated body orientation ``^G_R R``."""
-        x0, x1, x2, y0, y1, y2 = self._obs[OBSERVATION_SLICES["body_orientation"]].tolist()
-        # z = x cross y, written out (np.cross is most of the expert's cost per step), the same
-        # products and differences np.cross computes, so the result is bit-identical.
-        z0, z1, z2 = x1 * y2 - x2 * y1, x2 * y0 - x0 * y2, x0 * y1 - x1 * y0
-        return np.array([[x0, y0, z0], [x1, y1, z1], [x2, y2, z2]])
+        return observed_rotation(self._obs)
 
     @property
     def all_feet_down(self) -> bool:
