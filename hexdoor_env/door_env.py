@@ -169,7 +169,7 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
     | render_mode | None | "rgb_array" or "human" |
     | width, height, camera, shadows | 640, 480, "front", True | rendering |
     | touch_force_rise | 25.0 | N, tool-force rise within a step that stops the body (None: off) |
-    | gait_contact_force | 30.0 | N, tool force above which no tripod lifts |
+    | gait_contact_force | 50.0 | N, tool force above which no tripod lifts |
     | geometry | DEFAULT_GEOMETRY | robot dimensions |
 
     ## Version History
@@ -188,7 +188,7 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
         force_limit: float = 250.0,
         force_soft: float = 100.0,
         touch_force_rise: float | None = 25.0,
-        gait_contact_force: float = 30.0,
+        gait_contact_force: float = 50.0,
         w_door: float = 10.0,
         w_progress: float = 10.0,
         w_force: float = 1.0,

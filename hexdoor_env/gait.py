@@ -20,8 +20,10 @@ environment step):
 
 No tripod lifts while the tool is pressed against something (the environment
 passes ``hold=True`` when the measured tool force exceeds its
-``gait_contact_force``): unloading three legs shifts the body by a millimetre
-or two, which a stiff contact turns into hundreds of newtons.  Only one tripod
+``gait_contact_force``, 50 N by default): unloading three legs shifts the body
+by a millimetre or two, which a stiff contact turns into hundreds of newtons.
+(At 30 N a robot holding a door with a stiff closer open could not step: the
+``wide`` suite's walk-throughs timed out.)  Only one tripod
 is ever in the air, so at least three feet always stand.  The
 gait knows only commanded quantities (odometry); it reads nothing from the
 simulator.  While a tripod swings the body keeps following the action; the

@@ -35,6 +35,14 @@ from hexdoor_env.geometry import DEFAULT_GEOMETRY, NUM_LEGS, RobotGeometry
 FloatArray = NDArray[np.float64]
 
 TIMESTEP = 0.001  # s, the paper's 1 ms control period
+# Friction model of every contact.  MuJoCo's soft friction lets a contact under a steady tangential
+# load slip slowly; with pyramidal cones a 40 N sideways push at the tool made the standing robot creep
+# 2.8 mm/s and turn 0.34 deg/s, and a walk-through with a stiff closer turned it 15 deg.  Elliptic cones
+# with friction "harder" than the normal (impratio, MuJoCo's documented remedy) cut that to 0.28 mm/s
+# at the same cost per step.  Harder still (impratio 10-30) made the tool stick on the handle and door:
+# the handle search failed on 1-6 of 6 paper seeds.  Measurements: assets/README.md.
+FRICTION_CONE = "elliptic"
+IMPRATIO = 5.0  # friction-to-normal impedance ratio of every contact
 WALL_THICKNESS = 0.16  # m
 LEAF_THICKNESS = 0.04  # m
 DOOR_GAP = 0.003  # m, clearance between leaf and jamb (each side, and the top)
@@ -207,7 +215,7 @@ class _SceneWriter:
             '<mujoco model="hexdoor">',
             '  <compiler angle="radian" autolimits="true"/>',
             f'  <option timestep="{TIMESTEP}" integrator="implicitfast" solver="Newton" iterations="50"'
-            ' ls_iterations="20" tolerance="1e-10"/>',
+            f' ls_iterations="20" tolerance="1e-10" cone="{FRICTION_CONE}" impratio="{IMPRATIO:g}"/>',
             '  <size memory="20M"/>',
             '  <visual><global offwidth="1280" offheight="720"/><quality shadowsize="2048"/>'
             '<headlight ambient="0.35 0.35 0.35" diffuse="0.5 0.5 0.5"/></visual>',

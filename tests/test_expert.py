@@ -22,8 +22,15 @@ def run_expert(scenario: dict, *, max_steps: int = 12500, stop_after_phase: str 
         if expert.stop_requested:
             env.declare_blocked()
         obs, _, terminated, truncated, info = env.step(action)
-        if terminated or truncated or (stop_after_phase and expert.phase != stop_after_phase
-                                       and any(p == stop_after_phase for _, p in expert.phase_log)):
+        if (
+            terminated
+            or truncated
+            or (
+                stop_after_phase
+                and expert.phase != stop_after_phase
+                and any(p == stop_after_phase for _, p in expert.phase_log)
+            )
+        ):
             break
     return {"info": info, "expert": expert, "truth": truth}
 
@@ -50,8 +57,17 @@ def test_expert_sees_only_sensor_data_until_it_touches() -> None:
     actions = []
     for distance, width in ((0.30, 1.13), (0.34, 1.3)):
         env = gym.make("HexDoor-v0").unwrapped
-        obs, _ = env.reset(seed=0, options={"scenario": {**NOISELESS, "door_distance": distance,
-                                                          "door_width": width, "door_yaw_deg": 10.0}})
+        obs, _ = env.reset(
+            seed=0,
+            options={
+                "scenario": {
+                    **NOISELESS,
+                    "door_distance": distance,
+                    "door_width": width,
+                    "door_yaw_deg": 10.0,
+                }
+            },
+        )
         expert = ExpertPolicy()
         run = []
         for _ in range(1200):

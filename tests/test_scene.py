@@ -216,3 +216,27 @@ def test_parameter_ranges_cover_the_paper_setting() -> None:
     lo, hi = ranges["door_width"]
     assert lo <= 1.0 <= 1.13 <= hi
     assert DEFAULT_GEOMETRY.robot_width < 1.0
+
+
+def test_standing_robot_does_not_creep_under_a_steady_sideways_push_at_the_tool() -> None:
+    # MuJoCo's soft friction slips slowly under a steady tangential load.  Measured in this test:
+    # pyramidal cones 14.4 mm and 2.0 deg in 5 s, elliptic with impratio 1 7.0 mm and 0.98 deg,
+    # the model (elliptic, impratio 5) 1.4 mm and 0.21 deg (hexdoor_env/assets/README.md).
+    physics = standing_physics()
+    m, d = physics.model, physics.data
+    settle(physics, 0.5)
+    start = d.xpos[physics.torso_id].copy()
+    rot = d.xmat[physics.torso_id].reshape(3, 3)
+    heading0 = float(np.arctan2(rot[1, 0], rot[0, 0]))
+    d.xfrc_applied[physics.tool_id, :3] = [0.0, 40.0, 0.0]  # world y: sideways, 40 N
+    settle(physics, 0.5)  # the contacts take up the load elastically
+    loaded = d.xpos[physics.torso_id].copy()
+    settle(physics, 5.0)
+    creep_mm = 1000.0 * float(np.linalg.norm((d.xpos[physics.torso_id] - loaded)[:2]))
+    rot = d.xmat[physics.torso_id].reshape(3, 3)
+    turn_deg = abs(float(np.degrees(np.arctan2(rot[1, 0], rot[0, 0]) - heading0)))
+    assert m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
+    assert creep_mm < 3.0, f"body crept {creep_mm:.2f} mm in 5 s under 40 N"
+    assert turn_deg < 0.4, f"body turned {turn_deg:.3f} deg in 5 s under 40 N"
+    assert float(np.linalg.norm((loaded - start)[:2])) < 0.005  # the elastic take-up is small too
+    assert not warnings_raised(d)
