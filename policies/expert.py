@@ -76,6 +76,7 @@ class ExpertParams:
     # moving also keeps the gait's footholds right: a body stopped mid-swing leaves the landed
     # tripod ahead of it, and the gait re-centres it with a third swing.
     swing_speed: float = 0.01
+    confirm_steps: int = 60  # most steps a weak pulse felt mid-swing is held for, to confirm it
     first_touch_max: float = 1.2  # m, give up finding the door after this forward travel
     backoff_lateral: float = 0.15  # m, O' is this far left of A (and as far back: Eq. 8)
     touch_raise: float = 0.10  # m, body raised for touches A, B: the rod clears the lever band
@@ -350,7 +351,10 @@ class ExpertPolicy:
         perpendicular error).  The first ``fast_for`` metres, where no contact is
         expected, go at ``travel_speed``.  Returns the body position at the touch, or None.
         A pulse is believed at once when all six feet have stood for at least four
-        steps, else when it lasts two steps or is 2.5 times the threshold.
+        steps or when it is 2.5 times the threshold.  A weaker pulse that lasts two
+        steps while a tripod swings (or has just landed) is confirmed first: the body
+        holds until the feet have stood four steps (at most ``confirm_steps``), and the
+        move goes on if the pulse has gone.
         """
         p = self.params
         speed = speed or p.touch_speed
@@ -364,8 +368,21 @@ class ExpertPolicy:
             # then stops hard, so a late reaction meets the latch at full approach speed.
             stable = self._steps_since_landing >= 4
             pulses = pulses + 1 if touched(self.wrench) else 0
-            if (stable and pulses >= 1) or pulses >= 2 or touched(self.wrench * 0.4):
+            if (stable and pulses >= 1) or touched(self.wrench * 0.4):
                 return self.position
+            if pulses >= 2:
+                # Two steps of a weak pulse with a tripod in the air or just down: a real contact,
+                # or the jolt of a swing (seen: 4-5 N on X_R for two steps, a false lever neck).
+                # Hold the body until the feet have stood for a while, and believe only a pulse
+                # that is still there; a real contact stays pressed while the body holds.
+                hit = self.position
+                for _ in range(p.confirm_steps):
+                    if self._steps_since_landing >= 4:
+                        break
+                    yield self._servo(hit, speed)
+                if touched(self.wrench):
+                    return hit
+                pulses = 0
             travelled = float((self.position - start) @ direction)
             if travelled >= max_distance:
                 return None

@@ -176,3 +176,31 @@ def test_rotation_from_the_observation_matches_numpy_cross_bit_for_bit() -> None
         policy._obs = obs
         expected = np.stack([q[:, 0], q[:, 1], np.cross(q[:, 0], q[:, 1])], axis=1)
         assert np.array_equal(policy.rotation, expected)
+
+
+@pytest.mark.parametrize("pulse_stays", [False, True])
+def test_weak_pulse_felt_mid_swing_is_confirmed_before_it_counts(pulse_stays: bool) -> None:
+    # A swing's jolt (two steps of ~5 N) must not count as a touch; a contact that stays does.
+    from hexdoor_env.door_env import OBSERVATION_SLICES
+
+    policy = ExpertPolicy()
+    policy._obs = _standing_observation()
+    policy._steps_since_landing = 0  # a tripod in the air
+    forward = np.array([0.0, 0.0, -1.0])
+    move = policy._guarded(forward, 0.5, lambda wrench: wrench[2] > 3.5)
+    next(move)
+    wrench = policy._obs[OBSERVATION_SLICES["ft_wrench"]]
+    wrench[2] = 5.0
+    next(move)  # one step of the pulse: still moving
+    held = next(move)  # the second step: the body holds to confirm
+    assert abs(held[2]) < 1e-9
+    policy._steps_since_landing = 10  # the feet have stood a while
+    if not pulse_stays:
+        wrench[2] = 0.0
+        action = next(move)  # the pulse has gone: the move goes on at touch speed
+        speed = -action[2] * policy.mass_damper.max_speed
+        assert speed == pytest.approx(policy.params.touch_speed)
+    else:
+        with pytest.raises(StopIteration) as stop:
+            next(move)
+        assert np.allclose(stop.value.value, 0.0)  # the position where the pulse was felt
