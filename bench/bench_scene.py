@@ -11,7 +11,8 @@ meaningful, never the absolute steps/s.
 
 Besides the speed it prints what the cost is made of: nv, the mean number of constraint rows
 (nefc) and contacts (ncon), the mean Newton iterations, whether the constraint Jacobian is sparse,
-the same scene with ``opt.jacobian`` forced dense and sparse, and the time inside ``mj_step``
+the same scene with ``opt.jacobian`` forced dense and sparse and with the old pyramidal friction cones
+(before commit 280ca9f), and the time inside ``mj_step``
 split by MuJoCo's internal timers (``data.timer``, see :func:`timer_run`), measured in a separate
 pass and reported per step and as fractions of the step.
 """
@@ -42,6 +43,7 @@ SIM_SECONDS = 5.0  # s of hexdoor simulated time per timed run
 REPEATS = 3
 HEXDOOR_CASE = "hexdoor"
 ANT_CASE = "ant_v5"
+PYRAMIDAL_SUFFIX = "_pyramidal"  # the friction model before 280ca9f (pyramidal cones, impratio 1)
 # Timers worth printing, in the order of mj_step's pipeline; the pos_* and col_* timers are parts
 # of "position" (and col_* parts of pos_collision), so fractions within a level add up.
 TIMERS: tuple[str, ...] = (
@@ -82,18 +84,27 @@ class Case:
 # Models
 # ---------------------------------------------------------------------------
 def hexdoor_cases() -> list[Case]:
-    """The default scene from ``home`` (ctrl = home lengths), with the Jacobian auto, dense, sparse."""
+    """The default scene from ``home`` (ctrl = home lengths), in four variants.
+
+    The Jacobian auto, dense and sparse, and the friction model before commit 280ca9f (pyramidal
+    cones, impratio 1), whose feet crept under a steady sideways load: the cost of the elliptic
+    cones, standing, is measured in every run.
+    """
     base = build_scene()
     key = base.key(C.HOME_KEY).id
     out = []
-    for suffix, jac in (
-        ("", None),
-        ("_dense", mujoco.mjtJacobian.mjJAC_DENSE),
-        ("_sparse", mujoco.mjtJacobian.mjJAC_SPARSE),
+    for suffix, jac, cone in (
+        ("", None, None),
+        ("_dense", mujoco.mjtJacobian.mjJAC_DENSE, None),
+        ("_sparse", mujoco.mjtJacobian.mjJAC_SPARSE, None),
+        (PYRAMIDAL_SUFFIX, None, mujoco.mjtCone.mjCONE_PYRAMIDAL),
     ):
         model = copy.copy(base)
         if jac is not None:
             model.opt.jacobian = jac
+        if cone is not None:
+            model.opt.cone = cone
+            model.opt.impratio = 1.0
         physics = HexdoorPhysics(model)  # only for the id look-ups of loop_gap
 
         def reset(data: mujoco.MjData, model: mujoco.MjModel = model) -> None:
@@ -232,7 +243,7 @@ def print_report(result: dict[str, Any], cases: Sequence[Case]) -> None:
     )
     print("(machines vary ~1.7x between runs: compare only the ratios within this run)\n")
     head = (
-        f"{'case':16s} {'steps/s':>8s} {'min':>7s} {'max':>7s} {'x real':>7s} {'nv':>3s} {'dt ms':>5s} "
+        f"{'case':18s} {'steps/s':>8s} {'min':>7s} {'max':>7s} {'x real':>7s} {'nv':>3s} {'dt ms':>5s} "
         f"{'integrator':>12s} {'nefc':>5s} {'ncon':>5s} {'iters':>5s} {'jacobian':>12s} {'sparse':>6s}"
     )
     print(head)
@@ -241,7 +252,7 @@ def print_report(result: dict[str, Any], cases: Sequence[Case]) -> None:
         st = stats[case.name]
         realtime = case.median * st["timestep_s"]
         print(
-            f"{case.name:16s} {case.median:8.0f} {min(case.runs):7.0f} {max(case.runs):7.0f} "
+            f"{case.name:18s} {case.median:8.0f} {min(case.runs):7.0f} {max(case.runs):7.0f} "
             f"{realtime:7.1f} {st['nv']:3d} {1e3 * st['timestep_s']:5.1f} {st['integrator']:>12s} "
             f"{st['nefc_mean']:5.1f} {st['ncon_mean']:5.1f} {st['solver_iterations_mean']:5.2f} "
             f"{st['jacobian_opt'].removeprefix('mjJAC_'):>12s} {st['jacobian_sparse']!s:>6s}"
@@ -253,6 +264,10 @@ def print_report(result: dict[str, Any], cases: Sequence[Case]) -> None:
     print(
         f"dense / sparse Jacobian (hexdoor): {result['ratio_dense_over_sparse']:.3f} "
         f"-> faster here: {result['faster_jacobian']}"
+    )
+    print(
+        "pyramidal cones, impratio 1 (before 280ca9f) / the model (elliptic, impratio 5), steps/s, "
+        f"standing: {result['ratio_pyramidal_over_model']:.3f}"
     )
     print(f"max loop gap over {result['steps']} steps: {1e6 * result['max_loop_gap_m']:.3f} um")
     names = list(timers)
@@ -303,6 +318,9 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         "ratio_hexdoor_over_ant_best": max(by_name[HEXDOOR_CASE].runs) / max(by_name[ANT_CASE].runs),
         "ratio_dense_over_sparse": dense / sparse,
         "faster_jacobian": "dense" if dense > sparse else "sparse",
+        # < 1: the old pyramidal cones are slower than the model's elliptic ones (standing)
+        "ratio_pyramidal_over_model": by_name[HEXDOOR_CASE + PYRAMIDAL_SUFFIX].median
+        / by_name[HEXDOOR_CASE].median,
         "max_loop_gap_m": max(
             float(stats[c.name]["max_loop_gap_m"]) for c in cases if c.name.startswith(HEXDOOR_CASE)
         ),

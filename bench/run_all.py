@@ -65,6 +65,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         "wall_s": wall,
         "scene_steps_per_s": scene["steps_per_s"][bench_scene.HEXDOOR_CASE]["median"],
         "ratio_scene_over_ant_v5": scene["ratio_hexdoor_over_ant"],
+        "ratio_scene_pyramidal_over_model": scene["ratio_pyramidal_over_model"],
         "env_raw_steps_per_s": env["raw"]["steps_per_s"],
         "env_steps_per_s": {name: case["env_steps_per_s"] for name, case in env["env"].items()},
         "ratio_env_over_raw": {name: case["ratio_env_over_raw"] for name, case in env["env"].items()},
