@@ -274,6 +274,11 @@ class ExpertPolicy:
         return observed_rotation(self._obs)
 
     @property
+    def _feet_settled(self) -> bool:
+        """All feet have stood for four steps: a swing's jolt has died away, a pulse is a touch."""
+        return self._steps_since_landing >= 4
+
+    @property
     def all_feet_down(self) -> bool:
         """True while no tripod is in the air."""
         return bool(self._obs[OBSERVATION_SLICES["gait_phase"]][0] > 0.5)
@@ -366,7 +371,7 @@ class ExpertPolicy:
             # two steps or be strong: a tripod landing jolts the tool by up to ~7 N for a step or two.
             # Reacting at the first step matters: a latched door gives ~1 mm (the bolt's play) and
             # then stops hard, so a late reaction meets the latch at full approach speed.
-            stable = self._steps_since_landing >= 4
+            stable = self._feet_settled
             pulses = pulses + 1 if touched(self.wrench) else 0
             if (stable and pulses >= 1) or touched(self.wrench * 0.4):
                 return self.position
@@ -377,7 +382,7 @@ class ExpertPolicy:
                 # that is still there; a real contact stays pressed while the body holds.
                 hit = self.position
                 for _ in range(p.confirm_steps):
-                    if self._steps_since_landing >= 4:
+                    if self._feet_settled:
                         break
                     yield self._servo(hit, speed)
                 if touched(self.wrench):
