@@ -58,8 +58,8 @@ class ExpertParams:
     """
 
     travel_speed: float = 0.08  # m/s, free moves
-    touch_speed: float = 0.02  # m/s, guarded moves towards a contact
-    first_touch_speed: float = 0.03  # m/s, the first touch, where the door distance is unknown
+    touch_speed: float = 0.03  # m/s, guarded moves towards a contact
+    first_touch_speed: float = 0.04  # m/s, the first touch, where the door distance is unknown
     turn_rate: float = 0.20  # rad/s, body rotation while aligning
     position_gain: float = 3.0  # 1/s, P gain of the position loop
     rotation_gain: float = 2.0  # 1/s, P gain of the orientation loop
@@ -72,10 +72,12 @@ class ExpertParams:
     touch_force: float = 3.5
     tare_steps: int = 10  # steps held still at the start: the F/T bias and noise are measured
     noise_sigmas: float = 5.0  # the pulse threshold is at least this many measured noise stds
-    # m/s, guarded approach while a tripod is in the air (0: stop and wait).  Keeping the body
-    # moving also keeps the gait's footholds right: a body stopped mid-swing leaves the landed
-    # tripod ahead of it, and the gait re-centres it with a third swing.
-    swing_speed: float = 0.01
+    # m/s, most speed of a guarded move while a tripod is in the air or has just landed (0: stop
+    # and wait).  A body stopped mid-swing leaves the landed tripod ahead of it, and the gait
+    # re-centres it with a third swing.  The default (= travel_speed) does not slow down: with
+    # the elliptic contacts and the gait's 50 N hold a swing's jolt no longer needs it, and the
+    # old 0.01 m/s cost 18 % of the episode time (docs/results.md).
+    swing_speed: float = 0.08
     confirm_steps: int = 60  # most steps a weak pulse felt mid-swing is held for, to confirm it
     first_touch_max: float = 1.2  # m, give up finding the door after this forward travel
     backoff_lateral: float = 0.15  # m, O' is this far left of A (and as far back: Eq. 8)
@@ -84,7 +86,7 @@ class ExpertParams:
     align_tool_clearance: float = 0.10  # m, tool tip to door plane after aligning
     gap_backoff: float = 0.02  # m, back-off after touching the door: rod centre ~3 cm off the face
     search_step: float = 0.25  # m, longest sideways move of one search cycle (tool workspace)
-    search_speed: float = 0.05  # m/s, sideways guarded move in the door-lever gap
+    search_speed: float = 0.08  # m/s, sideways guarded move in the door-lever gap
     search_range: float = 0.85  # m, sideways search limit from the aligned start in each direction
     lever_backoff: float = 0.05  # m, FG': back from the neck contact, shorter than a lever
     drop_max: float = 0.07  # m, downward search depth before "no handle here"

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import hexdoor_env  # noqa: F401
-from policies.expert import ExpertPolicy
+from policies.expert import ExpertParams, ExpertPolicy
 
 NOISELESS = {"ft_noise_std": 0.0, "lateral_offset": 0.0}
 
@@ -152,14 +152,15 @@ def _standing_observation() -> np.ndarray:
 
 @pytest.mark.parametrize("swinging", [False, True])
 def test_guarded_move_slows_to_swing_speed_while_a_tripod_is_in_the_air(swinging: bool) -> None:
-    policy = ExpertPolicy()
+    # The default swing_speed equals travel_speed (no slow-down); a slower setting must be obeyed.
+    policy = ExpertPolicy(ExpertParams(swing_speed=0.01))
     policy._obs = _standing_observation()
     policy._steps_since_landing = 0 if swinging else 10
     forward = np.array([0.0, 0.0, -1.0])
     move = policy._guarded(forward, 0.5, lambda wrench: False)
     action = next(move)
     speed = -action[2] * policy.mass_damper.max_speed  # body speed along the move (m/s)
-    expected = policy.params.swing_speed if swinging else policy.params.touch_speed
+    expected = 0.01 if swinging else policy.params.touch_speed
     assert speed == pytest.approx(expected)
     assert np.allclose(action[[0, 1, 3, 4, 5]], 0.0)
 
