@@ -93,6 +93,9 @@ class ExpertParams:
     rod_radius: float = DEFAULT_GEOMETRY.tool_rod_radius  # m, the robot knows its tool
     handle_neck_radius: float = 0.012  # m, assumed typical lever handle (Eq. 17 offsets)
     handle_lever_radius: float = 0.011  # m, assumed typical lever handle
+    # m, a door touch this close (sideways) to the neck may land on the handle's rose
+    # (escutcheon) instead of the door face: assumed rose radius 0.03 m + rod radius + margin.
+    rose_clearance: float = 0.045
     turn_speed: float = 0.03  # m/s along the arc of Eq. (18)
     turn_max_angle: float = 1.0  # rad, give up turning beyond this (the stop is felt before)
     end_stop_force: float = 42.0  # N, |(F_x, F_y)| that means the handle reached its end stop
@@ -557,6 +560,7 @@ class ExpertPolicy:
             # Back to the aligned start at the start of each direction.
             yield from self._move_to(self.aligned_start)
             travelled = 0.0
+            previous_touch: FloatArray | None = None  # the previous cycle's door-face touch
             while travelled < p.search_range:
                 # 4a: touch the door, back off into the gap between door and lever.
                 gap = self._plane_distance(self.tool_tip()) - p.rod_radius
@@ -575,7 +579,14 @@ class ExpertPolicy:
                 )
                 if neck is None:
                     travelled += step
+                    previous_touch = e_prime
                     continue
+                if previous_touch is not None and float((neck - e_prime) @ (side * right)) < p.rose_clearance:
+                    # The neck was felt right beside this cycle's door touch, which may then have
+                    # met the handle's rose, standing 8 mm off the face (paper seed 1006): Eq. (17)
+                    # takes the face depth from the previous cycle's touch instead.
+                    e_prime = previous_touch
+                    self.estimates["face_touch_from_previous_cycle"] = True
                 # 4c/4d: back by less than a lever length, then down onto the lever.
                 f_pos = neck
                 yield from self._move_to(f_pos - side * right * p.lever_backoff)

@@ -98,6 +98,24 @@ def test_expert_opens_the_paper_door_and_walks_through_from_a_straight_start() -
     assert phases == ["locate_door", "align", "locate_handle", "open_door", "walk_through"]
 
 
+def test_handle_depth_ignores_a_door_touch_beside_the_neck() -> None:
+    # Paper seed 1006's door: the last search cycle touches the door right beside the neck, on the
+    # handle's rose (8 mm proud of the face); the face depth must come from the previous touch.
+    scenario = {
+        **NOISELESS,
+        "handle_side": "left",
+        "door_yaw_deg": 26.98,
+        "door_distance": 0.2835,
+        "lateral_offset": -0.0283,
+        "handle_height": 1.0019,
+    }
+    result = run_expert(scenario, stop_after_phase="locate_handle")
+    est, truth = result["expert"].estimates, result["truth"]
+    assert est.get("face_touch_from_previous_cycle") is True
+    error = 1e3 * (est["handle_origin"] - truth["handle_origin_start"])
+    assert abs(error @ truth["door_normal_start"]) < 5.0  # the rose's 8 mm would exceed it
+
+
 def test_expert_stops_safely_at_a_locked_door() -> None:
     result = run_expert({**NOISELESS, "locked": True, "handle_side": "right"})
     info = result["info"]
