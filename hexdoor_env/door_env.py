@@ -67,6 +67,10 @@ _GRAVITY_WORLD_Z = -9.81  # m/s^2, the world's gravity is (0, 0, -9.81)
 _Force = tuple[float, float, float]  # a force 3-vector as Python floats
 _SETTLE_TICKS = 300  # 0.3 s of standing before the episode starts
 _FALL_TILT = math.radians(30.0)  # rad, a body tilted further has fallen
+#: N, tool force above which no tripod lifts (``gait_contact_force``).  The stiffest closer of
+#: the ``wide`` suite (40 N m/rad) needs 50-65 N at the tool to hold its leaf open; at 50 N its
+#: walk-through could not step (wide seed 3027).  Locked-door pushes peak at ~175 N either way.
+DEFAULT_GAIT_CONTACT_FORCE = 65.0
 # The legs do not lift for this many steps after a touch reflex: a tool that just tapped a
 # surface is likely to tap again, and unloading a tripod shifts the body by a millimetre.
 _GAIT_TOUCH_COOLDOWN_STEPS = 15
@@ -169,7 +173,7 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
     | render_mode | None | "rgb_array" or "human" |
     | width, height, camera, shadows | 640, 480, "front", True | rendering |
     | touch_force_rise | 25.0 | N, tool-force rise within a step that stops the body (None: off) |
-    | gait_contact_force | 50.0 | N, tool force above which no tripod lifts |
+    | gait_contact_force | 65.0 | N, tool force above which no tripod lifts |
     | geometry | DEFAULT_GEOMETRY | robot dimensions |
 
     ## Version History
@@ -188,7 +192,7 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
         force_limit: float = 250.0,
         force_soft: float = 100.0,
         touch_force_rise: float | None = 25.0,
-        gait_contact_force: float = 50.0,
+        gait_contact_force: float = DEFAULT_GAIT_CONTACT_FORCE,
         w_door: float = 10.0,
         w_progress: float = 10.0,
         w_force: float = 1.0,

@@ -31,7 +31,12 @@ from numpy.typing import NDArray
 
 from hexdoor_env import constants as C
 from hexdoor_env.body_control import MassDamperParams
-from hexdoor_env.door_env import OBSERVATION_SLICES, HexDoorEnv, observed_rotation
+from hexdoor_env.door_env import (
+    DEFAULT_GAIT_CONTACT_FORCE,
+    OBSERVATION_SLICES,
+    HexDoorEnv,
+    observed_rotation,
+)
 from hexdoor_env.gait import GaitParams
 from hexdoor_env.geometry import DEFAULT_GEOMETRY, RobotGeometry
 from hexdoor_env.scenario import Scenario, ScenarioDistribution, paper_distribution
@@ -530,7 +535,7 @@ class HexDoorLocateHandleEnv(_PhaseEnv):
         force_limit: float = 250.0,
         force_soft: float = 100.0,
         touch_force_rise: float | None = 25.0,
-        gait_contact_force: float = 50.0,
+        gait_contact_force: float = DEFAULT_GAIT_CONTACT_FORCE,
         w_force: float = 1.0,
         success_bonus: float = 100.0,
         render_mode: str | None = None,
@@ -813,7 +818,7 @@ class HexDoorLocateDoorEnv(_PhaseEnv):
         force_limit: float = 250.0,
         force_soft: float = 100.0,
         touch_force_rise: float | None = 25.0,
-        gait_contact_force: float = 50.0,
+        gait_contact_force: float = DEFAULT_GAIT_CONTACT_FORCE,
         w_force: float = 1.0,
         success_bonus: float = 100.0,
         render_mode: str | None = None,
