@@ -185,6 +185,24 @@ def test_sideways_action_walks_a_metre_in_the_3_3_gait() -> None:
     assert all(set(f) <= {1, 3, 5} or set(f) <= {2, 4, 6} for f in lifted_sets)
 
 
+@pytest.mark.parametrize("hold_force", [30.0, 40.0])
+def test_no_tripod_lifts_while_the_measured_tool_force_exceeds_the_gait_hold(hold_force: float) -> None:
+    # The gait sees only the F/T reading: a bias of 20 N on each force axis (34.6 N in all) reads as
+    # a tool pressed against something, so a 30 N hold keeps every foot down and a 40 N hold does not.
+    env = make(gait_contact_force=hold_force)
+    env.reset(
+        seed=0,
+        options={"scenario": {**STRAIGHT, "door_distance": 0.6, "ft_bias": [20.0, 20.0, 20.0, 0, 0, 0]}},
+    )
+    for _ in range(150):  # 3 s of full speed to the left: the legs must follow after ~1 s
+        _, _, terminated, _, info = env.step(np.array([-1.0, 0, 0, 0, 0, 0]))
+        assert not terminated, info["termination"]
+    if hold_force < 20.0 * np.sqrt(3.0):
+        assert info["gait_steps"] == 0 and info["workspace_limited"]
+    else:
+        assert info["gait_steps"] >= 1
+
+
 def test_yaw_moment_turns_the_robot_45_degrees() -> None:
     env = make()
     env.reset(seed=0, options={"scenario": {**STRAIGHT, "door_distance": 0.8}})
