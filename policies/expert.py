@@ -75,8 +75,8 @@ class ExpertParams:
     # m/s, most speed of a guarded move while a tripod is in the air or has just landed (0: stop
     # and wait).  A body stopped mid-swing leaves the landed tripod ahead of it, and the gait
     # re-centres it with a third swing.  The default (= travel_speed) does not slow down: with
-    # the elliptic contacts and the gait's 50 N hold a swing's jolt no longer needs it, and the
-    # old 0.01 m/s cost 18 % of the episode time (docs/results.md).
+    # the elliptic contacts and the gait hold a swing's jolt no longer needs it, and the old
+    # 0.01 m/s cost 18 % of the episode time (docs/results.md).
     swing_speed: float = 0.08
     confirm_steps: int = 60  # most steps a weak pulse felt mid-swing is held for, to confirm it
     first_touch_max: float = 1.2  # m, give up finding the door after this forward travel
@@ -581,7 +581,8 @@ class ExpertPolicy:
                     travelled += step
                     previous_touch = e_prime
                     continue
-                if previous_touch is not None and float((neck - e_prime) @ (side * right)) < p.rose_clearance:
+                beside_neck = float((neck - e_prime) @ (side * right)) < p.rose_clearance
+                if beside_neck and previous_touch is not None:
                     # The neck was felt right beside this cycle's door touch, which may then have
                     # met the handle's rose, standing 8 mm off the face (paper seed 1006): Eq. (17)
                     # takes the face depth from the previous cycle's touch instead.
