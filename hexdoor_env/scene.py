@@ -39,8 +39,8 @@ TIMESTEP = 0.001  # s, the paper's 1 ms control period
 # load slip slowly; with pyramidal cones a 40 N sideways push at the tool made the standing robot creep
 # 2.8 mm/s and turn 0.34 deg/s, and a walk-through with a stiff closer turned it 15 deg.  Elliptic cones
 # with friction "harder" than the normal (impratio, MuJoCo's documented remedy) cut that to 0.28 mm/s
-# for at most ~5 % more time per env step.  Harder still (impratio 10-30) made the tool stick on the handle and door:
-# the handle search failed on 1-6 of 6 paper seeds.  Measurements: assets/README.md.
+# for at most ~5 % more time per env step.  Harder still (impratio 10-30) made the tool stick on the
+# handle and door: the handle search failed on 1-6 of 6 paper seeds.  Measurements: assets/README.md.
 FRICTION_CONE = "elliptic"
 IMPRATIO = 5.0  # friction-to-normal impedance ratio of every contact
 WALL_THICKNESS = 0.16  # m
