@@ -42,7 +42,6 @@ from __future__ import annotations
 import argparse
 import copy
 import importlib
-import json
 import os
 import platform
 import statistics
@@ -61,6 +60,7 @@ from numpy.typing import NDArray
 
 import hexdoor_env  # noqa: F401  (registers HexDoor-v0)
 from bench.bench_scene import pin_to_one_core
+from bench.output import write_result
 
 ENV_ID = "HexDoor-v0"
 SIM_SECONDS = 20.0  # s of simulated time per timed run of each case
@@ -547,10 +547,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         },
     }
     print_report(result)
-    if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(result, indent=2) + "\n")
-        print(f"\nwrote {args.json}")
+    write_result(args.json, result)
     return result
 
 

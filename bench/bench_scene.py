@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import copy
-import json
 import os
 import platform
 import statistics
@@ -35,6 +34,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from bench.output import write_result
 from hexdoor_env import constants as C
 from hexdoor_env.physics import HexdoorPhysics
 from hexdoor_env.scene import build_scene
@@ -329,10 +329,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         "timer_clock": timer_results[HEXDOOR_CASE][1],
     }
     print_report(result, cases)
-    if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(result, indent=2) + "\n")
-        print(f"\nwrote {args.json}")
+    write_result(args.json, result)
     return result
 
 

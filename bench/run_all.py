@@ -1,11 +1,14 @@
 """Run every benchmark in one process and write their JSON to ``out/bench/``.
 
 Run ``python -m bench.run_all [--out DIR] [--quick]`` (``make bench``).  It runs
-:mod:`bench.bench_scene` (raw ``mj_step`` of the scene next to Ant-v5) and then
+:mod:`bench.bench_scene` (raw ``mj_step`` of the scene next to Ant-v5),
 :mod:`bench.bench_env` (``HexDoor-v0`` against raw ``mj_step``, the per-part profile, SB3 vector
-envs), writing ``DIR/bench_scene.json`` and ``DIR/bench_env.json`` and a short summary
-``DIR/summary.json``.  Both benchmarks run in this one process, so their absolute numbers are
-comparable with each other (the machines vary ~1.7x between runs, never within one).
+envs) and :mod:`bench.bench_parallel` (how much two worker processes slow each other, and the wall
+time of a 100-episode paper run that follows), writing ``DIR/bench_scene.json``,
+``DIR/bench_env.json``, ``DIR/bench_parallel.json`` and a short summary ``DIR/summary.json``.  The
+first two run in this one process, so their absolute numbers are comparable with each other (the
+machines vary ~1.7x between runs, never within one); ``bench_parallel`` times its own worker
+processes, one after the other and two at once.
 ``--quick`` shortens every run (a smoke test, not a measurement).
 """
 
@@ -19,7 +22,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from bench import bench_env, bench_scene
+from bench import bench_env, bench_parallel, bench_scene
 
 
 def _restore_affinity(cores: set[int] | None) -> None:
@@ -40,15 +43,18 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
 
     scene_args = ["--json", str(out / "bench_scene.json")]
     env_args = ["--json", str(out / "bench_env.json")]
+    parallel_args = ["--json", str(out / "bench_parallel.json")]
     if args.quick:
         scene_args += ["--seconds", "0.5", "--repeats", "1"]
         env_args += ["--seconds", "1", "--repeats", "1", "--vec-seconds", "1"]
+        parallel_args += ["--record-steps", "200", "--episode-steps", "100", "--repeats", "1"]
 
     results: dict[str, Any] = {}
     wall: dict[str, float] = {}
     for name, module, bench_args in (
         ("bench_scene", bench_scene, scene_args),
         ("bench_env", bench_env, env_args),
+        ("bench_parallel", bench_parallel, parallel_args),
     ):
         print(f"\n===== {name} {' '.join(bench_args)}", flush=True)
         _restore_affinity(cores)
@@ -76,9 +82,14 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         "subproc_2_over_dummy_1": env["vec"]["speedup"],
         "subproc_2_over_dummy_1_best": env["vec"]["speedup_best"],
         "load_average_1min": env["machine"]["load_average_1min"],
+        "parallel_slowdown_pair_over_solo": results["bench_parallel"]["slowdown_pair_over_solo"],
+        "paper_run_wall_s": results["bench_parallel"]["paper_run"]["wall_s"],
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    print(f"\nwrote {out / 'bench_scene.json'}, {out / 'bench_env.json'}, {out / 'summary.json'}")
+    print(
+        f"\nwrote {out / 'bench_scene.json'}, {out / 'bench_env.json'}, {out / 'bench_parallel.json'}, "
+        f"{out / 'summary.json'}"
+    )
     return results
 
 

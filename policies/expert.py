@@ -57,9 +57,14 @@ class ExpertParams:
     Forces are components of the observed wrench (the environment on the tool, RCS).
     """
 
-    travel_speed: float = 0.08  # m/s, free moves
-    touch_speed: float = 0.03  # m/s, guarded moves towards a contact
-    first_touch_speed: float = 0.04  # m/s, the first touch, where the door distance is unknown
+    travel_speed: float = 0.095  # m/s, free moves (a full-scale action moves the body at 0.10 m/s)
+    # m/s, guarded moves towards a contact: touches B and C of locate-door, the handle search's door
+    # touches, the drop onto the lever and the push that opens the door.  These can meet a latched
+    # or locked leaf: at 0.05 m/s, 6 of the 20 `blocked` doors (seeds 2000-2019) ended in
+    # force_limit (253-266 N), at 0.03 none did.  (B and C alone at 0.05 were safe there, but their
+    # short pulses then fell mid-swing, where HexDoorLocateDoor-v0's touch detector missed them.)
+    touch_speed: float = 0.03
+    first_touch_speed: float = 0.06  # m/s, touch A of locate-door, where the door distance is unknown
     turn_rate: float = 0.20  # rad/s, body rotation while aligning
     position_gain: float = 3.0  # 1/s, P gain of the position loop
     rotation_gain: float = 2.0  # 1/s, P gain of the orientation loop
@@ -77,7 +82,7 @@ class ExpertParams:
     # re-centres it with a third swing.  The default (= travel_speed) does not slow down: with
     # the elliptic contacts and the gait hold a swing's jolt no longer needs it, and the old
     # 0.01 m/s cost 18 % of the episode time (docs/results.md).
-    swing_speed: float = 0.08
+    swing_speed: float = 0.095
     confirm_steps: int = 60  # most steps a weak pulse felt mid-swing is held for, to confirm it
     first_touch_max: float = 1.2  # m, give up finding the door after this forward travel
     backoff_lateral: float = 0.15  # m, O' is this far left of A (and as far back: Eq. 8)
@@ -107,7 +112,9 @@ class ExpertParams:
     release_height: float = 0.08  # m, h of Eq. (19): over the handle top
     door_hold_speed: float = 0.012  # m/s, forward creep that keeps the tool on the door (Eq. 20)
     door_side_speed: float = 0.06  # m/s, moves along the door with the tool on it (Eqs 19-20)
-    walk_speed: float = 0.08  # m/s through the doorway
+    # m/s through the doorway, pushing the leaf: at 0.095 the stiffest `wide` closer (seed 3006,
+    # 33.5 N m/rad) met 193 N instead of 99 N.
+    walk_speed: float = 0.08
     walk_tool_clearance: float = 0.03  # m, tool tip above the lever top while walking through
     walk_margin: float = 0.45  # m, extra forward walk past Eq. (21)'s distance (unknown wall thickness)
     phase_timeout: dict[str, float] = field(
@@ -119,6 +126,24 @@ class ExpertParams:
             "walk_through": 90.0,
         }
     )  # s of simulated time per phase
+
+
+def _check_speeds(params: ExpertParams, max_speed: float) -> None:
+    """Every ``*_speed`` field must lie in (0, max_speed] (``swing_speed`` may be 0: stop and wait).
+
+    A full-scale action moves the body at ``max_speed``; a faster setting would be clipped by the
+    action space and the expert would silently move slower than its parameters say.
+    """
+    for name, value in vars(params).items():
+        if not name.endswith("_speed"):
+            continue
+        low_ok = value >= 0.0 if name == "swing_speed" else value > 0.0
+        if not (np.isfinite(value) and low_ok and value <= max_speed):
+            low = "[0" if name == "swing_speed" else "(0"
+            raise ValueError(
+                f"ExpertParams.{name}={value!r} m/s must be in {low}, {max_speed:g}] m/s "
+                "(the body's speed at a full-scale action, MassDamperParams)"
+            )
 
 
 class _Stop(Exception):
@@ -150,6 +175,7 @@ class ExpertPolicy:
         self.params = params or ExpertParams()
         self.geometry = geometry
         self.mass_damper = mass_damper or MassDamperParams()
+        _check_speeds(self.params, self.mass_damper.max_speed)
         self.step_dt = step_dt
         self._batch: list[ExpertPolicy] = []
         self.reset()

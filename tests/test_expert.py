@@ -99,15 +99,16 @@ def test_expert_opens_the_paper_door_and_walks_through_from_a_straight_start() -
 
 
 def test_handle_depth_ignores_a_door_touch_beside_the_neck() -> None:
-    # Paper seed 1006's door: the last search cycle touches the door right beside the neck, on the
+    # Paper seed 1001's door: the last search cycle touches the door right beside the neck, on the
     # handle's rose (8 mm proud of the face); the face depth must come from the previous touch.
+    # Without the rule (rose_clearance=0) the error along the normal is 10.7 mm here, with it 2.8 mm.
     scenario = {
         **NOISELESS,
-        "handle_side": "left",
-        "door_yaw_deg": 26.98,
-        "door_distance": 0.2835,
-        "lateral_offset": -0.0283,
-        "handle_height": 1.0019,
+        "handle_side": "right",
+        "door_yaw_deg": -38.14,
+        "door_distance": 0.2701,
+        "lateral_offset": 0.039,
+        "handle_height": 0.9975,
     }
     result = run_expert(scenario, stop_after_phase="locate_handle")
     est, truth = result["expert"].estimates, result["truth"]
@@ -223,3 +224,22 @@ def test_weak_pulse_felt_mid_swing_is_confirmed_before_it_counts(pulse_stays: bo
         with pytest.raises(StopIteration) as stop:
             next(move)
         assert np.allclose(stop.value.value, 0.0)  # the position where the pulse was felt
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [
+        ("travel_speed", 0.12),
+        ("first_touch_speed", 0.0),
+        ("touch_speed", float("nan")),
+        ("swing_speed", -0.01),
+    ],
+)
+def test_a_speed_the_body_cannot_reach_is_refused_with_its_range(field: str, value: float) -> None:
+    # A full-scale action moves the body at 0.10 m/s: a faster setting would be clipped silently.
+    with pytest.raises(ValueError, match=rf"ExpertParams\.{field}=.*must be in .*0\.1\] m/s"):
+        ExpertPolicy(ExpertParams(**{field: value}))
+
+
+def test_a_stopping_swing_speed_is_allowed() -> None:
+    assert ExpertPolicy(ExpertParams(swing_speed=0.0)).params.swing_speed == 0.0
