@@ -49,9 +49,9 @@ EPISODE_STEPS = 1500  # env steps of the timed expert loop (30 s simulated)
 REPEATS = 3
 GOAL_WALL_S = 600.0  # the 100-episode paper run's goal on 2 cores
 WORKERS = 2
-# Simulated seconds of the 100-episode paper run in docs/results.md (seeds 1000-1099, the expert's
-# speeds of 2026-12-15), used when no results.json is given.
-DEFAULT_SIM_SECONDS = 8845.0
+# Simulated seconds of the 100-episode paper run in docs/results.md (seeds 1000-1099, commit
+# fd4b9f0's expert), used when no results.json is given.
+DEFAULT_SIM_SECONDS = 9465.0
 
 State = tuple[NDArray[np.float64], NDArray[np.float64]]
 

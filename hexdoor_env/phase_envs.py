@@ -773,8 +773,8 @@ class HexDoorLocateDoorEnv(_PhaseEnv):
     unless ``end_on_estimate`` (then the ``n_touches``-th touch ends it, ``"estimate_off"``
     when it is off or the touches are collinear: one try, no ground-truth stop).
     ``force_limit``, ``fall``, ``sim_unstable`` and ``blocked`` as in ``HexDoor-v0``.
-    Truncation: ``max_episode_steps`` = 4000 (80 s; the expert's three touches take 23-26 s
-    on seeds 6000-6004).  ``info`` holds ``touch_count``, ``touch_on_door`` (this step's event hit the door
+    Truncation: ``max_episode_steps`` = 4000 (80 s; the expert's three touches take 40-65
+    s).  ``info`` holds ``touch_count``, ``touch_on_door`` (this step's event hit the door
     or wall), ``door_normal_estimate`` (odometry GCS; zeros while there is none) and
     ``door_normal_error_deg`` (inf while there is none; not NaN, so equal runs compare equal).
 

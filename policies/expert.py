@@ -57,14 +57,17 @@ class ExpertParams:
     Forces are components of the observed wrench (the environment on the tool, RCS).
     """
 
-    travel_speed: float = 0.095  # m/s, free moves (a full-scale action moves the body at 0.10 m/s)
+    # m/s, free moves (a full-scale action moves the body at 0.10 m/s).  0.095 with a first touch at
+    # 0.06 saved 6.6 % of the paper suite's time but raised the `wide` suite's peak forces (two
+    # episodes over 200 N, one force_limit, in seeds 3030-3099): docs/results.md.
+    travel_speed: float = 0.08
     # m/s, guarded moves towards a contact: touches B and C of locate-door, the handle search's door
     # touches, the drop onto the lever and the push that opens the door.  These can meet a latched
     # or locked leaf: at 0.05 m/s, 6 of the 20 `blocked` doors (seeds 2000-2019) ended in
     # force_limit (253-266 N), at 0.03 none did.  (B and C alone at 0.05 were safe there, but their
     # short pulses then fell mid-swing, where HexDoorLocateDoor-v0's touch detector missed them.)
     touch_speed: float = 0.03
-    first_touch_speed: float = 0.06  # m/s, touch A of locate-door, where the door distance is unknown
+    first_touch_speed: float = 0.04  # m/s, touch A of locate-door, where the door distance is unknown
     turn_rate: float = 0.20  # rad/s, body rotation while aligning
     position_gain: float = 3.0  # 1/s, P gain of the position loop
     rotation_gain: float = 2.0  # 1/s, P gain of the orientation loop
@@ -82,7 +85,7 @@ class ExpertParams:
     # re-centres it with a third swing.  The default (= travel_speed) does not slow down: with
     # the elliptic contacts and the gait hold a swing's jolt no longer needs it, and the old
     # 0.01 m/s cost 18 % of the episode time (docs/results.md).
-    swing_speed: float = 0.095
+    swing_speed: float = 0.08
     confirm_steps: int = 60  # most steps a weak pulse felt mid-swing is held for, to confirm it
     first_touch_max: float = 1.2  # m, give up finding the door after this forward travel
     backoff_lateral: float = 0.15  # m, O' is this far left of A (and as far back: Eq. 8)
@@ -112,7 +115,7 @@ class ExpertParams:
     release_height: float = 0.08  # m, h of Eq. (19): over the handle top
     door_hold_speed: float = 0.012  # m/s, forward creep that keeps the tool on the door (Eq. 20)
     door_side_speed: float = 0.06  # m/s, moves along the door with the tool on it (Eqs 19-20)
-    # m/s through the doorway, pushing the leaf: at 0.095 the stiffest `wide` closer (seed 3006,
+    # m/s through the doorway, pushing the leaf: at 0.095 a stiff `wide` closer (seed 3006,
     # 33.5 N m/rad) met 193 N instead of 99 N.
     walk_speed: float = 0.08
     walk_tool_clearance: float = 0.03  # m, tool tip above the lever top while walking through

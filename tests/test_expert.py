@@ -99,16 +99,16 @@ def test_expert_opens_the_paper_door_and_walks_through_from_a_straight_start() -
 
 
 def test_handle_depth_ignores_a_door_touch_beside_the_neck() -> None:
-    # Paper seed 1001's door: the last search cycle touches the door right beside the neck, on the
+    # Paper seed 1006's door: the last search cycle touches the door right beside the neck, on the
     # handle's rose (8 mm proud of the face); the face depth must come from the previous touch.
-    # Without the rule (rose_clearance=0) the error along the normal is 10.7 mm here, with it 2.8 mm.
+    # Without the rule (rose_clearance=0) the error along the normal is 12.5 mm here.
     scenario = {
         **NOISELESS,
-        "handle_side": "right",
-        "door_yaw_deg": -38.14,
-        "door_distance": 0.2701,
-        "lateral_offset": 0.039,
-        "handle_height": 0.9975,
+        "handle_side": "left",
+        "door_yaw_deg": 26.98,
+        "door_distance": 0.2835,
+        "lateral_offset": -0.0283,
+        "handle_height": 1.0019,
     }
     result = run_expert(scenario, stop_after_phase="locate_handle")
     est, truth = result["expert"].estimates, result["truth"]
