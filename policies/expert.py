@@ -243,6 +243,7 @@ class ExpertPolicy:
             if timeouts is not None:  # a partial dict: the phases it names, the others unchanged
                 param_overrides["phase_timeout"] = {**self.params.phase_timeout, **timeouts}
             self.params = replace(self.params, **param_overrides)
+            _check_speeds(self.params, self.mass_damper.max_speed)
         self.reset()
         if phase == "locate_door":
             return

@@ -241,5 +241,10 @@ def test_a_speed_the_body_cannot_reach_is_refused_with_its_range(field: str, val
         ExpertPolicy(ExpertParams(**{field: value}))
 
 
+def test_a_warm_start_override_gets_the_same_speed_check() -> None:
+    with pytest.raises(ValueError, match=r"ExpertParams\.search_speed=0\.2 m/s"):
+        ExpertPolicy().warm_start("locate_door", np.zeros(1), search_speed=0.2)
+
+
 def test_a_stopping_swing_speed_is_allowed() -> None:
     assert ExpertPolicy(ExpertParams(swing_speed=0.0)).params.swing_speed == 0.0
