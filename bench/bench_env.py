@@ -17,14 +17,21 @@ Run ``python -m bench.bench_env [--json PATH] [--seconds S]``.  In one process, 
    For each the env steps/s, simulated seconds per wall second and the ratio
    ``env steps/s * frame_skip / raw steps/s`` (the share of raw physics throughput the env delivers;
    the project's goal is 0.8) are reported;
-3. **profile**: one more pass of each stream with timers wrapped around ``mujoco.mj_step``, the control
+3. **replay**: the same physics without the env.  Each case is run once more, untimed, and MuJoCo's
+   side of it recorded: the full physics state (with the solver's warm start) at the start of every
+   env step and the ``ctrl`` of every tick.  Bare ``mj_step`` calls replay it tick for tick (checked
+   once to end bit-identical to the env's run), so ``env/replay``, the ticks the env simulates per
+   wall second over the replay's ticks per second, is what the env's Python costs on exactly the
+   physics it runs.  ``env/raw`` also counts that the cases' physics is dearer than the standing
+   robot's of the raw loop (tool contact, a swinging tripod, random scenarios);
+4. **profile**: one more pass of each stream with timers wrapped around ``mujoco.mj_step``, the control
    layer (``controller.plan`` and inside it the Eq. 7 rollout, the gait and the batched IK; the touch
    reflex ``controller.stop_body``), the observation ``_get_obs`` (and inside it Eq. 5, the env's
    ``StanceEstimator.estimate``) and the info ``_get_info``: microseconds per env step and share of
    ``env.step``; "rest" is the per-tick loop of ``step`` itself (shown on its own, without the
    ``mj_step`` calls but with the profiler's wrappers around them), the failure checks, the reward and
    the Gymnasium wrappers;
-4. **vector envs**: Stable-Baselines3 ``DummyVecEnv`` with one env against ``SubprocVecEnv`` with two
+5. **vector envs**: Stable-Baselines3 ``DummyVecEnv`` with one env against ``SubprocVecEnv`` with two
    worker processes (on every core the process may use, not pinned), random actions, env steps/s each
    and the speed-up, repeats interleaved.  Two workers can only run in parallel on two idle cores: on a
    machine shared with other work the speed-up measures the load as much as the env.
@@ -141,6 +148,92 @@ def raw_run(env: Any, steps: int) -> float:
     for _ in range(steps):
         step(model, data)
     return steps / (time.perf_counter() - start)
+
+
+# The replay restores the warm start too: without it the solver starts from a stale guess and the
+# replayed physics is not the env's.
+REPLAY_STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS | mujoco.mjtState.mjSTATE_WARMSTART
+
+
+@dataclass
+class Recording:
+    """One case's run as MuJoCo saw it: per env step, the physics state at its start and every tick's ctrl."""
+
+    steps: list[tuple[Any, FloatArray, FloatArray]]  # (model, state at the step's start, (ticks, nu) ctrl)
+    ends: list[FloatArray]  # the state after each env step, to check the replay against
+
+    @property
+    def ticks(self) -> int:
+        """Physics ticks in the recording."""
+        return sum(len(rows) for _, _, rows in self.steps)
+
+
+def record_case(case: EnvCase, steps: int) -> Recording:
+    """Run ``steps`` env steps of a case from its start (as :func:`env_run` does) and record its physics."""
+    env = case.env
+    rng = case.start()
+    original = mujoco.mj_step
+    rows: list[FloatArray] = []
+
+    def recording_step(model: Any, data: Any) -> None:
+        rows.append(np.array(data.ctrl))
+        original(model, data)
+
+    recording = Recording(steps=[], ends=[])
+    for _ in range(steps):
+        physics = env.unwrapped.physics
+        model, data = physics.model, physics.data
+        start = np.empty(mujoco.mj_stateSize(model, REPLAY_STATE))
+        mujoco.mj_getState(model, data, start, REPLAY_STATE)
+        rows.clear()
+        mujoco.mj_step = recording_step  # the env looks mj_step up in its module on every step
+        try:
+            _, _, terminated, truncated, _ = env.step(case.action(rng))
+        finally:
+            mujoco.mj_step = original
+        end = np.empty_like(start)
+        mujoco.mj_getState(model, data, end, REPLAY_STATE)
+        recording.steps.append((model, start, np.array(rows).reshape(len(rows), model.nu)))
+        recording.ends.append(end)
+        if terminated or truncated:
+            env.reset(options=case.reset_options())
+    return recording
+
+
+def replay_run(recording: Recording, *, check: bool = False) -> float:
+    """Ticks/s of bare ``mj_step`` replaying a recording: each step's start state, then its ticks' ctrl.
+
+    This is the same physics as the env's run, tick for tick (``check=True`` verifies it bit for bit
+    and raises if not), without the env's Python around it.
+    """
+    datas: dict[int, Any] = {}
+    step = mujoco.mj_step
+    set_state = mujoco.mj_setState
+    prepared: list[tuple[Any, Any, memoryview, FloatArray, list[memoryview]]] = []
+    for model, start, ctrl_rows in recording.steps:
+        data = datas.get(id(model))
+        if data is None:
+            data = datas[id(model)] = mujoco.MjData(model)
+        # memoryviews: their copy costs a fraction of numpy's indexing (as in the env's tick loop)
+        prepared.append((model, data, data.ctrl.data, start, [row.data for row in ctrl_rows]))
+    t0 = time.perf_counter()
+    for model, data, ctrl, start, views in prepared:
+        set_state(model, data, start, REPLAY_STATE)
+        for view in views:
+            ctrl[:] = view
+            step(model, data)
+    wall = time.perf_counter() - t0
+    if check:
+        for (model, data, ctrl, start, views), end in zip(prepared, recording.ends, strict=True):
+            set_state(model, data, start, REPLAY_STATE)
+            for view in views:
+                ctrl[:] = view
+                step(model, data)
+            got = np.empty_like(end)
+            mujoco.mj_getState(model, data, got, REPLAY_STATE)
+            if not np.array_equal(got, end):
+                raise RuntimeError("the replay is not bit-identical to the env's physics")
+    return recording.ticks / wall
 
 
 def env_run(case: EnvCase, steps: int) -> dict[str, float]:
@@ -405,6 +498,19 @@ def print_report(result: dict[str, Any]) -> None:
         "\nenv/raw = env steps/s * frame_skip / raw steps/s; contact = share of steps whose observed tool "
         f"force exceeds {CONTACT_FORCE:g} N"
     )
+    print("\nthe same physics without the env: bare mj_step replaying each case's own ticks (bit-identical)")
+    head = f"{'case':8s} {'phys st/s':>10s} {'replay st/s':>12s} {'env/replay':>11s} {'goal':>5s}"
+    print(head)
+    print("-" * len(head))
+    for name, case in result["env"].items():
+        print(
+            f"{name:8s} {case['physics_steps_per_s']:10.0f} {case['replay_steps_per_s']:12.0f} "
+            f"{case['ratio_env_over_replay']:11.3f} {RATIO_GOAL:5.2f}"
+        )
+    print(
+        "env/replay = ticks the env simulates per wall second / ticks per second of the replay: the share "
+        "of its physics' speed the env keeps (its Python's cost, and any slow-down of mj_step it causes)"
+    )
 
     print("\nper-part profile of one env step (us per env step, % of env.step)")
     names = list(result["profile"])
@@ -476,6 +582,12 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     env_steps = max(1, round(args.seconds / (frame_skip * dt)))
     raw_steps = env_steps * frame_skip
 
+    # Each case's physics, recorded once (untimed) and checked to replay bit for bit.
+    recordings = {case.name: record_case(case, env_steps) for case in cases}
+    for recording in recordings.values():
+        replay_run(recording, check=True)
+    replay_runs: dict[str, list[float]] = {case.name: [] for case in cases}
+
     raw_runs: list[float] = []
     for rep in range(args.repeats):
         raw_runs.append(raw_run(cases[0].env, raw_steps))
@@ -483,7 +595,13 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         # slower (caches), and a fixed order handed that penalty to the same case every time.
         shift = rep % len(cases)
         for case in cases[shift:] + cases[:shift]:
-            case.runs.append(env_run(case, env_steps))
+            if rep % 2:  # the env run and its replay swap places every repeat, for the same reason
+                replay_runs[case.name].append(replay_run(recordings[case.name]))
+                case.runs.append(env_run(case, env_steps))
+            else:
+                case.runs.append(env_run(case, env_steps))
+                replay_runs[case.name].append(replay_run(recordings[case.name]))
+    del recordings
     raw = float(statistics.median(raw_runs))
     env_result: dict[str, dict[str, Any]] = {}
     for case in cases:
@@ -498,8 +616,14 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
             "env_steps_per_s_max": max(sps),
             "env_steps_per_s_runs": sps,
             "ratio_env_over_raw": med["env_steps_per_s"] * frame_skip / raw,
+            "replay_steps_per_s": float(statistics.median(replay_runs[case.name])),
+            "replay_steps_per_s_runs": replay_runs[case.name],
+            "ratio_env_over_replay": med["physics_steps_per_s"] / statistics.median(replay_runs[case.name]),
             "ratio_physics_steps_over_raw": med["physics_steps_per_s"] / raw,
             "meets_goal": bool(med["env_steps_per_s"] * frame_skip / raw >= RATIO_GOAL),
+            "meets_goal_against_replay": bool(
+                med["physics_steps_per_s"] / statistics.median(replay_runs[case.name]) >= RATIO_GOAL
+            ),
         }
     profile = {case.name: profile_run(case, env_steps) for case in cases}
     for case in cases:

@@ -1,0 +1,34 @@
+"""The benchmark's replay runs exactly the env's physics (bench/bench_env.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from bench import bench_env
+
+
+def test_replay_is_the_envs_physics_bit_for_bit() -> None:
+    cases = {case.name: case for case in bench_env.make_cases()}
+    try:
+        for name in ("walk", "push"):
+            recording = bench_env.record_case(cases[name], 40)
+            assert len(recording.steps) == 40
+            assert recording.ticks == 40 * cases[name].env.unwrapped.frame_skip
+            assert bench_env.replay_run(recording, check=True) > 0.0
+    finally:
+        for case in cases.values():
+            case.env.close()
+
+
+def test_replay_check_catches_a_different_trajectory() -> None:
+    case = next(c for c in bench_env.make_cases() if c.name == "walk")
+    try:
+        recording = bench_env.record_case(case, 10)
+        model, start, rows = recording.steps[5]
+        recording.steps[5] = (model, start, rows + 1e-6)  # one step's set-points moved by 1 um
+        with pytest.raises(RuntimeError, match="not bit-identical"):
+            bench_env.replay_run(recording, check=True)
+        assert np.isfinite(recording.ends[5]).all()
+    finally:
+        case.env.close()
