@@ -79,6 +79,10 @@ class ExpertParams:
     # 11 sigma of the paper suite's 0.3 N sensor noise.
     touch_force: float = 3.5
     tare_steps: int = 10  # steps held still at the start: the F/T bias and noise are measured
+    # Steps the tare goes on to when the measured noise sets the pulse threshold.  Ten readings
+    # estimate a std to about +-22 % and a bias to a third of the std: on `wide` seed 3082 (noise
+    # 1.77 N) they gave 1.28 N and a bias 0.6 N off, and touch A fired on noise 9 cm from the door.
+    noisy_tare_steps: int = 50
     noise_sigmas: float = 5.0  # the pulse threshold is at least this many measured noise stds
     # m/s, most speed of a guarded move while a tripod is in the air or has just landed (0: stop
     # and wait).  A body stopped mid-swing leaves the landed tripod ahead of it, and the gait
@@ -469,21 +473,36 @@ class ExpertPolicy:
         """Hold still and measure the F/T sensor in free air: its bias and its noise.
 
         The real robot tares its sensor before a task; here the mean reading of
-        ``tare_steps`` steps is the bias (subtracted from every later reading) and the
+        ``tare_steps`` steps (``noisy_tare_steps`` when the noise sets the threshold) is the
+        bias (subtracted from every later reading) and the
         largest per-axis force std sets the pulse threshold to
         ``max(touch_force, noise_sigmas * std)``, so a noisy sensor does not fire false touches.
         """
         p = self.params
-        readings = []
-        for _ in range(max(p.tare_steps, 0)):
-            readings.append(self._obs[OBSERVATION_SLICES["ft_wrench"]].copy())
-            yield np.zeros(6)
-        if len(readings) >= 2:
+        readings: list[FloatArray] = []
+
+        def measure() -> bool:
+            """Bias and threshold from the readings so far; True if the noise sets the threshold."""
+            if len(readings) < 2:
+                return False
             arr = np.array(readings)
             self._ft_bias = arr.mean(axis=0)
             noise = float(arr[:, :3].std(axis=0, ddof=1).max())
             self.touch_threshold = max(p.touch_force, p.noise_sigmas * noise)
-        self.estimates.update(ft_bias=self._ft_bias.copy(), touch_threshold=self.touch_threshold)
+            return p.noise_sigmas * noise > p.touch_force
+
+        for _ in range(max(p.tare_steps, 0)):
+            readings.append(self._obs[OBSERVATION_SLICES["ft_wrench"]].copy())
+            yield np.zeros(6)
+        if measure():
+            # A noisy sensor: its threshold is only as good as the std estimate, so tare longer.
+            for _ in range(max(p.noisy_tare_steps - len(readings), 0)):
+                readings.append(self._obs[OBSERVATION_SLICES["ft_wrench"]].copy())
+                yield np.zeros(6)
+            measure()
+        self.estimates.update(
+            ft_bias=self._ft_bias.copy(), touch_threshold=self.touch_threshold, tare_steps=len(readings)
+        )
 
     def _run(self, start: str = "locate_door") -> Script:
         try:

@@ -52,6 +52,36 @@ def test_expert_locates_the_door_plane_within_a_degree() -> None:
         assert result["info"]["peak_tool_force"] < 250.0
 
 
+def test_a_noisy_sensor_is_tared_longer_and_no_noise_spike_counts_as_the_door() -> None:
+    """`wide` seed 3082 (F/T noise 1.77 N, bias up to 4.3 N): ten tare readings put the threshold at
+    6.4 N and the bias 0.6 N off, and a noise spike 9 cm before the door became touch A (30 deg yaw
+    error).  With the long tare the door plane is right."""
+    from hexdoor_env.scenario import SUITES
+
+    env = gym.make("HexDoor-v0", scenario_distribution=SUITES["wide"]).unwrapped
+    obs, _ = env.reset(seed=3082)
+    truth = env.ground_truth()
+    noise = env.scenario.ft_noise_std
+    expert = ExpertPolicy()
+    while not any(phase == "align" for _, phase in expert.phase_log):
+        obs, _, terminated, truncated, _ = env.step(expert.act(obs))
+        assert not (terminated or truncated)
+    est = expert.estimates
+    assert est["tare_steps"] == expert.params.noisy_tare_steps
+    assert 4.0 * noise < est["touch_threshold"] < 6.0 * noise
+    assert abs(est["door_yaw_deg"] - truth["door_yaw_deg"]) < 1.0
+
+
+def test_a_quiet_sensor_keeps_the_short_tare() -> None:
+    env = gym.make("HexDoor-v0").unwrapped
+    obs, _ = env.reset(seed=3, options={"scenario": {"ft_noise_std": 0.3}})
+    expert = ExpertPolicy()
+    for _ in range(expert.params.noisy_tare_steps):
+        obs, *_ = env.step(expert.act(obs))
+    assert expert.estimates["tare_steps"] == expert.params.tare_steps
+    assert expert.estimates["touch_threshold"] == expert.params.touch_force
+
+
 def test_expert_sees_only_sensor_data_until_it_touches() -> None:
     """Moving the door changes nothing the expert does until the tool touches it."""
     actions = []
