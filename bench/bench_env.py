@@ -17,13 +17,17 @@ Run ``python -m bench.bench_env [--json PATH] [--seconds S]``.  In one process, 
    For each the env steps/s, simulated seconds per wall second and the ratio
    ``env steps/s * frame_skip / raw steps/s`` (the share of raw physics throughput the env delivers;
    the project's goal is 0.8) are reported;
-3. **replay**: the same physics without the env.  Each case is run once more, untimed, and MuJoCo's
+3. **paired**: the same physics without the env.  Each case is run once more, untimed, and MuJoCo's
    side of it recorded: the full physics state (with the solver's warm start) at the start of every
-   env step and the ``ctrl`` of every tick.  Bare ``mj_step`` calls replay it tick for tick (checked
-   once to end bit-identical to the env's run), so ``env/replay``, the ticks the env simulates per
-   wall second over the replay's ticks per second, is what the env's Python costs on exactly the
-   physics it runs.  ``env/raw`` also counts that the cases' physics is dearer than the standing
-   robot's of the raw loop (tool contact, a swinging tripod, random scenarios);
+   env step and the ``ctrl`` of every tick (checked to replay bit-identical to the env's run).  Then
+   the case's env run is timed again from its start in chunks of ``--chunk`` env steps (25: 0.1-0.2 s
+   of wall time), and each chunk is paired with bare ``mj_step`` replaying exactly its ticks and with
+   as many raw ticks of the standing robot, the three in an order that rotates from chunk to chunk.
+   The medians of the per-chunk ratios are reported: ``env/replay``, the share of its own physics'
+   speed the env keeps (the cost of its Python, and any slow-down of ``mj_step`` it causes), and
+   ``env/raw``, which also counts that the cases' physics is dearer than the standing robot's (tool
+   contact, a swinging tripod, random scenarios).  Pairs a fraction of a second apart are what makes
+   these ratios hold on a machine whose speed swings from second to second;
 4. **profile**: one more pass of each stream with timers wrapped around ``mujoco.mj_step``, the control
    layer (``controller.plan`` and inside it the Eq. 7 rollout, the gait and the batched IK; the touch
    reflex ``controller.stop_body``), the observation ``_get_obs`` (and inside it Eq. 5, the env's
@@ -72,6 +76,9 @@ from bench.output import write_result
 ENV_ID = "HexDoor-v0"
 SIM_SECONDS = 20.0  # s of simulated time per timed run of each case
 REPEATS = 3
+# env steps per chunk of the paired env / replay / raw comparison: short enough (0.1-0.2 s of wall time)
+# that a slow phase of the machine hits the three members of a pair alike
+CHUNK_STEPS = 25
 VEC_SECONDS = 20.0  # s of simulated time per env for the vector-env comparison
 VEC_WARMUP_STEPS = 10  # untimed vector-env steps before the timed ones
 CONTACT_FORCE = 10.0  # N, an observed tool force above this counts as a step in contact
@@ -200,40 +207,116 @@ def record_case(case: EnvCase, steps: int) -> Recording:
     return recording
 
 
-def replay_run(recording: Recording, *, check: bool = False) -> float:
-    """Ticks/s of bare ``mj_step`` replaying a recording: each step's start state, then its ticks' ctrl.
+_Prepared = list[tuple[Any, Any, memoryview, FloatArray, list[memoryview]]]
 
-    This is the same physics as the env's run, tick for tick (``check=True`` verifies it bit for bit
-    and raises if not), without the env's Python around it.
-    """
+
+def _prepare(recording: Recording) -> _Prepared:
+    """Per env step: model, a data of its own, memoryviews of its ``ctrl`` and of every tick's ctrl."""
     datas: dict[int, Any] = {}
-    step = mujoco.mj_step
-    set_state = mujoco.mj_setState
-    prepared: list[tuple[Any, Any, memoryview, FloatArray, list[memoryview]]] = []
+    prepared: _Prepared = []
     for model, start, ctrl_rows in recording.steps:
         data = datas.get(id(model))
         if data is None:
             data = datas[id(model)] = mujoco.MjData(model)
         # memoryviews: their copy costs a fraction of numpy's indexing (as in the env's tick loop)
         prepared.append((model, data, data.ctrl.data, start, [row.data for row in ctrl_rows]))
+    return prepared
+
+
+def _replay(steps: _Prepared) -> float:
+    """Wall seconds of bare ``mj_step`` replaying ``steps``: each step's start state, then its ticks."""
+    step = mujoco.mj_step
+    set_state = mujoco.mj_setState
     t0 = time.perf_counter()
-    for model, data, ctrl, start, views in prepared:
+    for model, data, ctrl, start, views in steps:
         set_state(model, data, start, REPLAY_STATE)
         for view in views:
             ctrl[:] = view
             step(model, data)
-    wall = time.perf_counter() - t0
-    if check:
-        for (model, data, ctrl, start, views), end in zip(prepared, recording.ends, strict=True):
-            set_state(model, data, start, REPLAY_STATE)
-            for view in views:
-                ctrl[:] = view
-                step(model, data)
-            got = np.empty_like(end)
-            mujoco.mj_getState(model, data, got, REPLAY_STATE)
-            if not np.array_equal(got, end):
-                raise RuntimeError("the replay is not bit-identical to the env's physics")
-    return recording.ticks / wall
+    return time.perf_counter() - t0
+
+
+def check_replay(recording: Recording) -> None:
+    """Replay every step and compare its end state with the env's, bit for bit (RuntimeError if not)."""
+    prepared = _prepare(recording)
+    for entry, end in zip(prepared, recording.ends, strict=True):
+        _replay([entry])
+        model, data = entry[0], entry[1]
+        got = np.empty_like(end)
+        mujoco.mj_getState(model, data, got, REPLAY_STATE)
+        if not np.array_equal(got, end):
+            raise RuntimeError("the replay is not bit-identical to the env's physics")
+
+
+def _raw_ticks(model: Any, data: Any, ticks: int) -> float:
+    """Wall seconds of ``ticks`` bare ``mj_step`` calls, continuing ``data``'s run."""
+    step = mujoco.mj_step
+    t0 = time.perf_counter()
+    for _ in range(ticks):
+        step(model, data)
+    return time.perf_counter() - t0
+
+
+def paired_run(case: EnvCase, recording: Recording, raw: tuple[Any, Any], chunk: int) -> dict[str, Any]:
+    """The case's env run in chunks of ``chunk`` env steps, each paired with its replay and raw ticks.
+
+    Within a chunk the three are timed one after another, in an order that rotates from chunk to
+    chunk.  The env is deterministic, so chunk k of this run is chunk k of the (earlier, untimed) recording.
+    A reset inside a chunk is timed apart and left out: its settle ticks are not in the replay.
+    Returns the per-chunk wall times and the medians of the per-chunk ratios.
+    """
+    env = case.env
+    rng = case.start()
+    step = env.step
+    prepared = _prepare(recording)
+    env_walls: list[float] = []
+    replay_walls: list[float] = []
+    raw_walls: list[float] = []
+    ticks: list[int] = []
+
+    def run_env(count: int) -> float:
+        reset_wall = 0.0
+        t0 = time.perf_counter()
+        for _ in range(count):
+            _, _, terminated, truncated, _ = step(case.action(rng))
+            if terminated or truncated:
+                t1 = time.perf_counter()
+                env.reset(options=case.reset_options())
+                reset_wall += time.perf_counter() - t1
+        return time.perf_counter() - t0 - reset_wall
+
+    def timed(name: str, part: _Prepared, n_ticks: int) -> float:
+        if name == "env":
+            return run_env(len(part))
+        if name == "replay":
+            return _replay(part)
+        return _raw_ticks(raw[0], raw[1], n_ticks)
+
+    names = ("env", "replay", "raw")
+    for index, first in enumerate(range(0, len(prepared), chunk)):
+        part = prepared[first : first + chunk]
+        n_ticks = sum(len(entry[4]) for entry in part)
+        order = names[index % 3 :] + names[: index % 3]
+        walls = {name: timed(name, part, n_ticks) for name in order}
+        env_walls.append(walls["env"])
+        replay_walls.append(walls["replay"])
+        raw_walls.append(walls["raw"])
+        ticks.append(n_ticks)
+    # Same ticks in each pair: the throughput ratio is the inverse ratio of the wall times.
+    over_replay = [r / e for r, e in zip(replay_walls, env_walls, strict=True)]
+    over_raw = [r / e for r, e in zip(raw_walls, env_walls, strict=True)]
+    return {
+        "chunk_env_steps": chunk,
+        "chunks": len(ticks),
+        "ticks": int(sum(ticks)),
+        "env_ticks_per_s": sum(ticks) / sum(env_walls),
+        "replay_ticks_per_s": sum(ticks) / sum(replay_walls),
+        "raw_ticks_per_s": sum(ticks) / sum(raw_walls),
+        "ratio_env_over_replay": float(statistics.median(over_replay)),
+        "ratio_env_over_replay_quartiles": [float(q) for q in np.percentile(over_replay, [25, 75])],
+        "ratio_env_over_raw": float(statistics.median(over_raw)),
+        "ratio_env_over_raw_quartiles": [float(q) for q in np.percentile(over_raw, [25, 75])],
+    }
 
 
 def env_run(case: EnvCase, steps: int) -> dict[str, float]:
@@ -498,18 +581,31 @@ def print_report(result: dict[str, Any]) -> None:
         "\nenv/raw = env steps/s * frame_skip / raw steps/s; contact = share of steps whose observed tool "
         f"force exceeds {CONTACT_FORCE:g} N"
     )
-    print("\nthe same physics without the env: bare mj_step replaying each case's own ticks (bit-identical)")
-    head = f"{'case':8s} {'phys st/s':>10s} {'replay st/s':>12s} {'env/replay':>11s} {'goal':>5s}"
+    paired = result["paired"]
+    print(
+        f"\npaired chunks of {paired['chunk_env_steps']} env steps: each env chunk next to the same ticks "
+        "replayed by bare mj_step (bit-identical physics) and as many raw ticks; medians of the "
+        "per-chunk ratios (quartiles)"
+    )
+    head = (
+        f"{'case':8s} {'chunks':>6s} {'env tick/s':>11s} {'replay tick/s':>14s} {'raw tick/s':>11s} "
+        f"{'env/replay':>20s} {'env/raw':>20s} {'goal':>5s}"
+    )
     print(head)
     print("-" * len(head))
-    for name, case in result["env"].items():
+    for name, case in paired["cases"].items():
+        q1, q3 = case["ratio_env_over_replay_quartiles"]
+        r1, r3 = case["ratio_env_over_raw_quartiles"]
         print(
-            f"{name:8s} {case['physics_steps_per_s']:10.0f} {case['replay_steps_per_s']:12.0f} "
-            f"{case['ratio_env_over_replay']:11.3f} {RATIO_GOAL:5.2f}"
+            f"{name:8s} {case['chunks']:6d} {case['env_ticks_per_s']:11.0f} "
+            f"{case['replay_ticks_per_s']:14.0f} {case['raw_ticks_per_s']:11.0f} "
+            f"{case['ratio_env_over_replay']:7.3f} ({q1:.3f}-{q3:.3f}) "
+            f"{case['ratio_env_over_raw']:7.3f} ({r1:.3f}-{r3:.3f}) {RATIO_GOAL:5.2f}"
         )
     print(
-        "env/replay = ticks the env simulates per wall second / ticks per second of the replay: the share "
-        "of its physics' speed the env keeps (its Python's cost, and any slow-down of mj_step it causes)"
+        "env/replay: the share of its own physics' speed the env keeps (the cost of its Python, and any "
+        "slow-down of mj_step it causes); env/raw also counts that the cases' physics is dearer than the "
+        "standing robot's"
     )
 
     print("\nper-part profile of one env step (us per env step, % of env.step)")
@@ -565,11 +661,14 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     )
     parser.add_argument("--repeats", type=int, default=REPEATS)
     parser.add_argument(
+        "--chunk", type=int, default=CHUNK_STEPS, help="env steps per chunk of the paired comparison"
+    )
+    parser.add_argument(
         "--vec-seconds", type=float, default=VEC_SECONDS, help="simulated seconds per env, vector envs"
     )
     args = parser.parse_args(argv)
-    if args.seconds <= 0 or args.vec_seconds <= 0 or args.repeats < 1:
-        parser.error("--seconds and --vec-seconds must be > 0, --repeats >= 1")
+    if args.seconds <= 0 or args.vec_seconds <= 0 or args.repeats < 1 or args.chunk < 1:
+        parser.error("--seconds and --vec-seconds must be > 0, --repeats and --chunk >= 1")
 
     load_start = _load_average()
     cores = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
@@ -582,12 +681,6 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     env_steps = max(1, round(args.seconds / (frame_skip * dt)))
     raw_steps = env_steps * frame_skip
 
-    # Each case's physics, recorded once (untimed) and checked to replay bit for bit.
-    recordings = {case.name: record_case(case, env_steps) for case in cases}
-    for recording in recordings.values():
-        replay_run(recording, check=True)
-    replay_runs: dict[str, list[float]] = {case.name: [] for case in cases}
-
     raw_runs: list[float] = []
     for rep in range(args.repeats):
         raw_runs.append(raw_run(cases[0].env, raw_steps))
@@ -595,13 +688,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         # slower (caches), and a fixed order handed that penalty to the same case every time.
         shift = rep % len(cases)
         for case in cases[shift:] + cases[:shift]:
-            if rep % 2:  # the env run and its replay swap places every repeat, for the same reason
-                replay_runs[case.name].append(replay_run(recordings[case.name]))
-                case.runs.append(env_run(case, env_steps))
-            else:
-                case.runs.append(env_run(case, env_steps))
-                replay_runs[case.name].append(replay_run(recordings[case.name]))
-    del recordings
+            case.runs.append(env_run(case, env_steps))
     raw = float(statistics.median(raw_runs))
     env_result: dict[str, dict[str, Any]] = {}
     for case in cases:
@@ -616,15 +703,24 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
             "env_steps_per_s_max": max(sps),
             "env_steps_per_s_runs": sps,
             "ratio_env_over_raw": med["env_steps_per_s"] * frame_skip / raw,
-            "replay_steps_per_s": float(statistics.median(replay_runs[case.name])),
-            "replay_steps_per_s_runs": replay_runs[case.name],
-            "ratio_env_over_replay": med["physics_steps_per_s"] / statistics.median(replay_runs[case.name]),
             "ratio_physics_steps_over_raw": med["physics_steps_per_s"] / raw,
             "meets_goal": bool(med["env_steps_per_s"] * frame_skip / raw >= RATIO_GOAL),
-            "meets_goal_against_replay": bool(
-                med["physics_steps_per_s"] / statistics.median(replay_runs[case.name]) >= RATIO_GOAL
-            ),
         }
+    # Each case's physics, recorded once (untimed) and checked to replay bit for bit, then timed in
+    # pairs with the env's run, chunk by chunk.
+    raw_env: Any = gym.make(ENV_ID)
+    raw_env.reset(seed=0)
+    raw_physics = raw_env.unwrapped.physics
+    raw_pair = (raw_physics.model, copy.copy(raw_physics.data))
+    paired_cases: dict[str, Any] = {}
+    for case in cases:
+        recording = record_case(case, env_steps)
+        check_replay(recording)
+        paired_cases[case.name] = paired_run(case, recording, raw_pair, args.chunk)
+        paired_cases[case.name]["meets_goal"] = bool(
+            paired_cases[case.name]["ratio_env_over_replay"] >= RATIO_GOAL
+        )
+    raw_env.close()
     profile = {case.name: profile_run(case, env_steps) for case in cases}
     for case in cases:
         case.env.close()
@@ -660,6 +756,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         "scenarios": {"random": "reset(seed=0) draws", "walk": WALK_SCENARIO, "push": PUSH_SCENARIO},
         "raw": {"steps_per_s": raw, "runs": raw_runs, "steps": raw_steps},
         "env": env_result,
+        "paired": {"chunk_env_steps": args.chunk, "cases": paired_cases},
         "profile": profile,
         "vec": {
             "cores": len(cores) or os.cpu_count(),

@@ -15,7 +15,7 @@ def test_replay_is_the_envs_physics_bit_for_bit() -> None:
             recording = bench_env.record_case(cases[name], 40)
             assert len(recording.steps) == 40
             assert recording.ticks == 40 * cases[name].env.unwrapped.frame_skip
-            assert bench_env.replay_run(recording, check=True) > 0.0
+            bench_env.check_replay(recording)
     finally:
         for case in cases.values():
             case.env.close()
@@ -28,7 +28,7 @@ def test_replay_check_catches_a_different_trajectory() -> None:
         model, start, rows = recording.steps[5]
         recording.steps[5] = (model, start, rows + 1e-6)  # one step's set-points moved by 1 um
         with pytest.raises(RuntimeError, match="not bit-identical"):
-            bench_env.replay_run(recording, check=True)
+            bench_env.check_replay(recording)
         assert np.isfinite(recording.ends[5]).all()
     finally:
         case.env.close()
