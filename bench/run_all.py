@@ -75,6 +75,12 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         "env_raw_steps_per_s": env["raw"]["steps_per_s"],
         "env_steps_per_s": {name: case["env_steps_per_s"] for name, case in env["env"].items()},
         "ratio_env_over_raw": {name: case["ratio_env_over_raw"] for name, case in env["env"].items()},
+        "ratio_env_over_replay_paired": {
+            name: case["ratio_env_over_replay"] for name, case in env["paired"]["cases"].items()
+        },
+        "ratio_env_over_raw_paired": {
+            name: case["ratio_env_over_raw"] for name, case in env["paired"]["cases"].items()
+        },
         "ratio_goal": env["ratio_goal"],
         "mj_step_fraction_of_env_step": {
             name: prof["parts"]["mj_step"]["fraction_of_step"] for name, prof in env["profile"].items()

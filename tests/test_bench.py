@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -32,3 +34,18 @@ def test_replay_check_catches_a_different_trajectory() -> None:
         assert np.isfinite(recording.ends[5]).all()
     finally:
         case.env.close()
+
+
+def test_bench_env_reports_the_paired_ratios(tmp_path: Path) -> None:
+    out = tmp_path / "bench_env.json"
+    result = bench_env.main(
+        ["--seconds", "0.5", "--repeats", "1", "--vec-seconds", "0.1", "--chunk", "5", "--json", str(out)]
+    )
+    assert out.is_file()
+    cases = result["paired"]["cases"]
+    assert set(cases) == {"random", "walk", "push"}
+    for case in cases.values():
+        assert case["chunks"] == 5
+        assert 0 < case["ticks"] <= 25 * 20  # 25 steps of 20 ticks (a force_limit stop cuts one short)
+        assert 0.0 < case["ratio_env_over_replay"] < 2.0
+        assert 0.0 < case["ratio_env_over_raw"] < 2.0
