@@ -248,6 +248,16 @@ def check_replay(recording: Recording) -> None:
             raise RuntimeError("the replay is not bit-identical to the env's physics")
 
 
+def _check_env_state(env: Any, expected: FloatArray, model: Any) -> None:
+    """The env's physics state equals the recording's at the same step, bit for bit."""
+    physics = env.unwrapped.physics
+    got = np.empty_like(expected)
+    if physics.model is model:
+        mujoco.mj_getState(physics.model, physics.data, got, REPLAY_STATE)
+        if not np.array_equal(got, expected):
+            raise RuntimeError("the timed env run left the recorded trajectory")
+
+
 def _raw_ticks(model: Any, data: Any, ticks: int) -> float:
     """Wall seconds of ``ticks`` bare ``mj_step`` calls, continuing ``data``'s run."""
     step = mujoco.mj_step
@@ -261,9 +271,11 @@ def paired_run(case: EnvCase, recording: Recording, raw: tuple[Any, Any], chunk:
     """The case's env run in chunks of ``chunk`` env steps, each paired with its replay and raw ticks.
 
     Within a chunk the three are timed one after another, in an order that rotates from chunk to
-    chunk.  The env is deterministic, so chunk k of this run is chunk k of the (earlier, untimed) recording.
-    A reset inside a chunk is timed apart and left out: its settle ticks are not in the replay.
-    Returns the per-chunk wall times and the medians of the per-chunk ratios.
+    chunk.  The env is deterministic, so chunk k of this run is chunk k of the (earlier, untimed)
+    recording; each env chunk's end state is checked against it (RuntimeError if they differ).  A
+    reset inside a chunk is timed apart and left out: its settle ticks are not in the replay.
+    Returns the throughputs summed over the chunks and the medians (and quartiles) of the
+    per-chunk ratios.
     """
     env = case.env
     rng = case.start()
@@ -274,12 +286,15 @@ def paired_run(case: EnvCase, recording: Recording, raw: tuple[Any, Any], chunk:
     raw_walls: list[float] = []
     ticks: list[int] = []
 
+    ended = [False]  # whether the last env step of the chunk ended an episode (and reset the env)
+
     def run_env(count: int) -> float:
         reset_wall = 0.0
         t0 = time.perf_counter()
         for _ in range(count):
             _, _, terminated, truncated, _ = step(case.action(rng))
-            if terminated or truncated:
+            ended[0] = terminated or truncated
+            if ended[0]:
                 t1 = time.perf_counter()
                 env.reset(options=case.reset_options())
                 reset_wall += time.perf_counter() - t1
@@ -298,6 +313,8 @@ def paired_run(case: EnvCase, recording: Recording, raw: tuple[Any, Any], chunk:
         n_ticks = sum(len(entry[4]) for entry in part)
         order = names[index % 3 :] + names[: index % 3]
         walls = {name: timed(name, part, n_ticks) for name in order}
+        if not ended[0]:  # after a reset the env is no longer at the recorded end state
+            _check_env_state(env, recording.ends[first + len(part) - 1], part[-1][0])
         env_walls.append(walls["env"])
         replay_walls.append(walls["replay"])
         raw_walls.append(walls["raw"])
