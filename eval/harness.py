@@ -534,6 +534,7 @@ def run_episode(
         each change), ``stop_requested``, ``stop_reason``, ``estimates``,
         ``ground_truth``, ``door_yaw_error_deg``, ``door_normal_error_deg``,
         ``handle_error_mm`` (``None`` without an estimate), ``peak_tool_force_n``,
+        ``peak_tool_force_by_phase_n`` (phase -> the largest tool force of its steps),
         ``door_angle_max_rad``, ``sim_time_s``, ``wall_time_s``, ``steps``,
         ``error`` (traceback of a crash, else ``None``) and, with ``record``, ``trace``.
     """
@@ -562,6 +563,7 @@ def run_episode(
         "door_normal_error_deg": None,
         "handle_error_mm": None,
         "peak_tool_force_n": None,
+        "peak_tool_force_by_phase_n": {},
         "door_angle_max_rad": None,
         "sim_time_s": 0.0,
         "wall_time_s": 0.0,
@@ -572,6 +574,8 @@ def run_episode(
     if record:
         rec["trace"] = trace
     timeline: list[list[Any]] = rec["phase_timeline"]
+    # the largest tool force of each phase's steps (the phase the policy acted in)
+    phase_peaks: dict[str, float] = rec["peak_tool_force_by_phase_n"]
     env: Any = None
     video: _VideoWriter | None = None
     policy: Any = None
@@ -619,6 +623,9 @@ def run_episode(
                 base.declare_blocked()
                 declared = True
             obs, _, terminated, truncated, info = env.step(action)
+            step_peak = float(info.get("step_peak_tool_force", 0.0))
+            if step_peak > phase_peaks.get(phase, -1.0):
+                phase_peaks[phase] = step_peak
             steps += 1
             rec["steps"] = steps
             rec["sim_time_s"] = float(info["sim_time"])
@@ -740,6 +747,7 @@ def summarise(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         ),
         "handle_error_mm": _stats([r.get("handle_error_mm") for r in records], ("mean", "median", "max")),
         "peak_tool_force_n": _stats([r.get("peak_tool_force_n") for r in records], ("median", "max")),
+        "peak_tool_force_by_phase_n": _phase_peak_stats(records),
         "sim_time_s": _stats(sim, ("median", "mean", "total")),
         # Simulated time of the successful episodes: the time to locate on the phase envs.
         "success_sim_time_s": _stats(
@@ -750,6 +758,15 @@ def summarise(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         "steps": _stats([float(r.get("steps") or 0) for r in records], ("median", "total")),
         "realtime_factor": (sum(sim) / sum(wall)) if sum(wall) > 0 else None,
     }
+
+
+def _phase_peak_stats(records: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, float | int | None]]:
+    """Per phase, over the episodes that reached it: median and max of the phase's peak tool force."""
+    by_phase: dict[str, list[float]] = {}
+    for r in records:
+        for phase, peak in (r.get("peak_tool_force_by_phase_n") or {}).items():
+            by_phase.setdefault(str(phase), []).append(float(peak))
+    return {phase: _stats(peaks, ("median", "max")) for phase, peaks in by_phase.items()}
 
 
 def _suite_setting(suite: str) -> dict[str, Any]:
@@ -828,6 +845,7 @@ def evaluate(
         ``failures_by_phase`` and ``failures_by_termination`` over episodes whose
         ``correct_outcome`` is false, ``door_yaw_error_deg`` / ``handle_error_mm``
         ``{mean, median, max, n}``, ``peak_tool_force_n {median, max}``,
+        ``peak_tool_force_by_phase_n`` (phase -> ``{median, max, n}`` over the episodes that reached it),
         ``sim_time_s`` / ``wall_time_s {median, ...}``, ``realtime_factor``),
         ``total_wall_time_s``, ``throughput_sim_s_per_wall_s``, ``paper_setting``,
         ``suite_setting``, ``files`` and ``records`` (one per episode, no trace).

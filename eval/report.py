@@ -131,6 +131,13 @@ def results_markdown(results: Mapping[str, Any]) -> str:
         s = results.get(key) or {}
         est_rows.append([label, fmt(s.get("mean")), fmt(s.get("median")), fmt(s.get("max")), s.get("n", 0)])
     lines += _table(["quantity", "mean", "median", "max", "n"], est_rows)
+    by_phase = results.get("peak_tool_force_by_phase_n") or {}
+    if by_phase:
+        lines += ["### Peak tool force by phase (N)", ""]
+        rows = [
+            [phase, fmt(s.get("median")), fmt(s.get("max")), s.get("n", 0)] for phase, s in by_phase.items()
+        ]
+        lines += _table(["phase", "median", "max", "episodes"], rows)
 
     lines += ["## Episodes", ""]
     records = list(results["records"])

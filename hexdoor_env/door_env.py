@@ -136,6 +136,8 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
     - ``reward_progress``: ``w_progress`` x advance of the body centre towards a point
       1 m past the door, m, this step;
     - ``reward_force``: ``-w_force`` x (peak tool force this step above ``force_soft``) / ``force_limit``;
+      the peak itself is ``info["step_peak_tool_force"]`` (N, ground truth at the control ticks),
+      the episode's so far ``info["peak_tool_force"]``;
     - ``reward_success``: ``success_bonus`` on success, and the same for a declared
       safe stop on a locked door (the correct outcome there).
 
@@ -331,7 +333,11 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
         terms = self._reward_terms(step_peak, success=reason == "success")
         obs = self._get_obs(step_peak_force=step_peak)
         info = self._get_info(
-            reward_terms=terms, limited=plan.workspace_limited, touched=touched, loop_gap=loop_gap
+            reward_terms=terms,
+            limited=plan.workspace_limited,
+            touched=touched,
+            loop_gap=loop_gap,
+            step_peak=step_peak,
         )
         if self.render_mode == "human":
             self.render()
@@ -594,6 +600,7 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
         limited: bool,
         touched: bool = False,
         loop_gap: float | None = None,
+        step_peak: float = 0.0,
     ) -> dict[str, Any]:
         """The info dict; ``loop_gap`` is :meth:`HexdoorPhysics.loop_gap` if known."""
         physics = self._physics()
@@ -615,6 +622,7 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
             "tool_tip_world": views.site_xpos[physics.tool_tip_site_id].copy(),
             "feet_world": physics.feet_world(),
             "peak_tool_force": self._peak_force,
+            "step_peak_tool_force": step_peak,
             "ft_saturated": bool(self._saturated),
             "loop_gap": physics.loop_gap() if loop_gap is None else loop_gap,
             "gait_steps": self.controller.gait.steps_taken,

@@ -275,9 +275,16 @@ def test_eval_cli_four_episodes_two_workers(tmp_path: Path) -> None:
         assert isinstance(r["scenario"], dict) and isinstance(r["phase_timeline"], list)
         assert r["final_phase"] == "approach" and r["steps"] <= 301
         assert isinstance(r["peak_tool_force_n"], float) and isinstance(r["sim_time_s"], float)
+        # every step's peak belongs to one phase, so the phases' largest is the episode's peak
+        assert set(r["peak_tool_force_by_phase_n"]) == {"approach"}
+        assert max(r["peak_tool_force_by_phase_n"].values()) == r["peak_tool_force_n"]
         assert r["door_yaw_error_deg"] is None and r["handle_error_mm"] is None  # no estimates
+    by_phase = results["peak_tool_force_by_phase_n"]
+    assert set(by_phase) == {"approach"} and by_phase["approach"]["n"] == 4
+    assert by_phase["approach"]["max"] == results["peak_tool_force_n"]["max"]
     md = (out / "results.md").read_text()
     assert "success rate" in md and "2025 mm" in md and "| 10 |" in md
+    assert "Peak tool force by phase" in md
     for name in ("episode_traces.png", "success_by_yaw.png", "success_by_handle_offset.png"):
         assert _is_png(out / name), name
         width, height = _png_size(out / name)
@@ -427,5 +434,7 @@ def test_expert_warm_started_on_the_handle_phase_env() -> None:
     assert rec["phase_timeline"][0][1] == "locate_handle"  # never ran locate_door or align
     assert rec["sim_time_s"] < 60.0
     assert rec["peak_tool_force_n"] < 100.0
+    assert "locate_handle" in rec["peak_tool_force_by_phase_n"]
+    assert max(rec["peak_tool_force_by_phase_n"].values()) == rec["peak_tool_force_n"]
     summary = summarise([rec])
     assert summary["success_sim_time_s"]["median"] == rec["sim_time_s"]
