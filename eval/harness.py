@@ -624,7 +624,8 @@ def run_episode(
                 declared = True
             obs, _, terminated, truncated, info = env.step(action)
             step_peak = float(info.get("step_peak_tool_force", 0.0))
-            if step_peak > phase_peaks.get(phase, -1.0):
+            # The step that ends a declared stop simulates nothing: no force to report for it.
+            if info.get("termination") != "blocked" and step_peak > phase_peaks.get(phase, -1.0):
                 phase_peaks[phase] = step_peak
             steps += 1
             rec["steps"] = steps

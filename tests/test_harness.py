@@ -234,6 +234,8 @@ def test_stop_request_declares_blocked() -> None:
     assert [p for _, p in rec["phase_timeline"]] == ["approach", "stopped"]
     assert rec["correct_outcome"] is False  # the paper suite's doors are not locked
     assert len(rec["trace"]) == rec["steps"] + 1
+    # the step that ends the declared stop simulates nothing and reports no force of its own
+    assert set(rec["peak_tool_force_by_phase_n"]) == {"approach"}
     row = rec["trace"][0]
     assert len(row["tool_tip"]) == 3 and np.shape(row["feet"]) == (6, 3) and len(row["wrench"]) == 6
     json.dumps(rec, allow_nan=False)
