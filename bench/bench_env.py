@@ -248,14 +248,13 @@ def check_replay(recording: Recording) -> None:
             raise RuntimeError("the replay is not bit-identical to the env's physics")
 
 
-def _check_env_state(env: Any, expected: FloatArray, model: Any) -> None:
+def _check_env_state(env: Any, expected: FloatArray) -> None:
     """The env's physics state equals the recording's at the same step, bit for bit."""
     physics = env.unwrapped.physics
     got = np.empty_like(expected)
-    if physics.model is model:
-        mujoco.mj_getState(physics.model, physics.data, got, REPLAY_STATE)
-        if not np.array_equal(got, expected):
-            raise RuntimeError("the timed env run left the recorded trajectory")
+    mujoco.mj_getState(physics.model, physics.data, got, REPLAY_STATE)
+    if not np.array_equal(got, expected):
+        raise RuntimeError("the timed env run left the recorded trajectory")
 
 
 def _raw_ticks(model: Any, data: Any, ticks: int) -> float:
@@ -314,7 +313,7 @@ def paired_run(case: EnvCase, recording: Recording, raw: tuple[Any, Any], chunk:
         order = names[index % 3 :] + names[: index % 3]
         walls = {name: timed(name, part, n_ticks) for name in order}
         if not ended[0]:  # after a reset the env is no longer at the recorded end state
-            _check_env_state(env, recording.ends[first + len(part) - 1], part[-1][0])
+            _check_env_state(env, recording.ends[first + len(part) - 1])
         env_walls.append(walls["env"])
         replay_walls.append(walls["replay"])
         raw_walls.append(walls["raw"])

@@ -491,14 +491,16 @@ class ExpertPolicy:
             self.touch_threshold = max(p.touch_force, p.noise_sigmas * noise)
             return p.noise_sigmas * noise > p.touch_force
 
-        for _ in range(max(p.tare_steps, 0)):
-            readings.append(self._obs[OBSERVATION_SLICES["ft_wrench"]].copy())
-            yield np.zeros(6)
-        if measure():
-            # A noisy sensor: its threshold is only as good as the std estimate, so tare longer.
-            for _ in range(max(p.noisy_tare_steps - len(readings), 0)):
+        def read_until(count: int) -> Script:
+            """Hold still until ``count`` readings are in."""
+            while len(readings) < count:
                 readings.append(self._obs[OBSERVATION_SLICES["ft_wrench"]].copy())
                 yield np.zeros(6)
+
+        yield from read_until(p.tare_steps)
+        if measure():
+            # A noisy sensor: its threshold is only as good as the std estimate, so tare longer.
+            yield from read_until(p.noisy_tare_steps)
             measure()
         self.estimates.update(
             ft_bias=self._ft_bias.copy(), touch_threshold=self.touch_threshold, tare_steps=len(readings)
