@@ -9,9 +9,13 @@ that back.  This benchmark measures the slow-down on the machine it runs on, in 
 
 1. **physics**: raw ``mujoco.mj_step`` on states of a real expert episode (paper suite, seed 1000:
    the expert is run for ``--record-steps`` env steps and the full physics state and ``ctrl`` are kept
-   every ``--every`` steps).  Each timed pass sets every kept state and steps it ``frame_skip``
-   times with its ``ctrl`` held.  Microseconds per ``mj_step`` call, one process alone (pinned to one
-   core) and two processes at once (pinned to two cores, started together by a barrier);
+   every ``--every`` steps).  Each pass sets every kept state and steps it ``frame_skip`` times with
+   its ``ctrl`` held; passes repeat until ``--physics-seconds`` have gone by, so that the physics
+   layer keeps both cores busy about as long as the expert layer does.  Microseconds per ``mj_step``
+   call, one process alone (pinned to one core) and two processes at once (pinned to two cores,
+   started together by a barrier), over the whole run and for its first and last pass.  The two
+   differ on this project's machine: two bare loops slowed each other by about 1.05x over half a
+   second but 1.2-1.3x over four (docs/results.md), so a short pass understates the slow-down;
 2. **expert episode**: the wall time per env step of the first ``--episode-steps`` steps of the
    same expert episode (``HexDoor-v0`` with the expert in the loop, as the harness runs it), alone
    and two at once.
@@ -34,7 +38,7 @@ import statistics
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -46,6 +50,7 @@ SUITE = "paper"
 RECORD_STEPS = 3000  # env steps of the expert episode to record states from (60 s simulated)
 EVERY = 10  # keep every 10th step's state
 EPISODE_STEPS = 1500  # env steps of the timed expert loop (30 s simulated)
+PHYSICS_SECONDS = 4.0  # wall seconds of mj_step passes per measurement (the expert loop takes 3-5 s)
 REPEATS = 3
 GOAL_WALL_S = 600.0  # the 100-episode paper run's goal on 2 cores
 WORKERS = 2
@@ -96,22 +101,33 @@ def _pin(core: int | None) -> None:
         os.sched_setaffinity(0, {core})
 
 
-def physics_pass(model: Any, states: Sequence[State], frame_skip: int) -> float:
-    """Microseconds per ``mj_step`` over one pass of the recorded states."""
+def physics_pass(
+    model: Any, states: Sequence[State], frame_skip: int, min_seconds: float = 0.0
+) -> tuple[float, list[float]]:
+    """Microseconds per ``mj_step`` over passes of the recorded states, repeated for ``min_seconds``.
+
+    Returns the figure over all passes (at least one) and that of each pass, in order.
+    """
     import mujoco
 
     data = mujoco.MjData(model)
     kind = mujoco.mjtState.mjSTATE_FULLPHYSICS
     step = mujoco.mj_step
-    calls = 0
+    calls_per_pass = len(states) * frame_skip
+    durations: list[float] = []
     start = time.perf_counter()
-    for state, ctrl in states:
-        mujoco.mj_setState(model, data, state, kind)
-        data.ctrl[:] = ctrl
-        for _ in range(frame_skip):
-            step(model, data)
-        calls += frame_skip
-    return (time.perf_counter() - start) / calls * 1e6
+    while True:
+        pass_start = time.perf_counter()
+        for state, ctrl in states:
+            mujoco.mj_setState(model, data, state, kind)
+            data.ctrl[:] = ctrl
+            for _ in range(frame_skip):
+                step(model, data)
+        now = time.perf_counter()
+        durations.append(now - pass_start)
+        if now - start >= min_seconds:
+            per_pass = [d / calls_per_pass * 1e6 for d in durations]
+            return sum(durations) / (calls_per_pass * len(durations)) * 1e6, per_pass
 
 
 def episode_pass(steps: int) -> float:
@@ -146,26 +162,44 @@ def _worker(
     states: list[State],
     frame_skip: int,
     episode_steps: int,
+    physics_seconds: float,
 ) -> None:
     _pin(core)
     model = _physics_model()
     physics_pass(model, states[:10], frame_skip)  # warm the caches and the code paths
     barrier.wait()
-    physics_us = physics_pass(model, states, frame_skip)
+    physics_us, passes = physics_pass(model, states, frame_skip, physics_seconds)
     barrier.wait()
     episode_us = episode_pass(episode_steps)
-    queue.put((core, physics_us, episode_us))
+    queue.put((core, physics_us, passes, episode_us))
+
+
+class Measurement(NamedTuple):
+    """One worker's figures: ``mj_step`` us per call (all passes, first, last) and expert us per step."""
+
+    physics: float
+    first_pass: float
+    last_pass: float
+    episode: float
 
 
 def measure(
-    states: list[State], frame_skip: int, episode_steps: int, processes: int, cores: list[int | None]
-) -> list[tuple[float, float]]:
-    """Run ``processes`` workers at once; ``(physics us/call, episode us/step)`` of each."""
+    states: list[State],
+    frame_skip: int,
+    episode_steps: int,
+    processes: int,
+    cores: list[int | None],
+    physics_seconds: float = PHYSICS_SECONDS,
+) -> list[Measurement]:
+    """Run ``processes`` workers at once; the :class:`Measurement` of each, in core order."""
     ctx = mp.get_context("spawn")
     barrier = ctx.Barrier(processes)
     queue = ctx.Queue()
     procs = [
-        ctx.Process(target=_worker, args=(cores[i], barrier, queue, states, frame_skip, episode_steps))
+        ctx.Process(
+            target=_worker,
+            args=(cores[i], barrier, queue, states, frame_skip, episode_steps, physics_seconds),
+        )
         for i in range(processes)
     ]
     for proc in procs:
@@ -173,7 +207,10 @@ def measure(
     results = [queue.get() for _ in procs]
     for proc in procs:
         proc.join()
-    return [(physics, episode) for _, physics, episode in sorted(results, key=lambda r: str(r[0]))]
+    return [
+        Measurement(physics, passes[0], passes[-1], episode)
+        for _, physics, passes, episode in sorted(results, key=lambda r: str(r[0]))
+    ]
 
 
 def _sim_seconds(results_path: Path | None, default: float) -> tuple[float, int | None, str]:
@@ -194,12 +231,20 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     parser.add_argument("--every", type=int, default=EVERY)
     parser.add_argument("--episode-steps", type=int, default=EPISODE_STEPS)
     parser.add_argument("--repeats", type=int, default=REPEATS)
+    parser.add_argument(
+        "--physics-seconds",
+        type=float,
+        default=PHYSICS_SECONDS,
+        help="wall seconds of mj_step passes per measurement (at least one pass)",
+    )
     args = parser.parse_args(argv)
     for name in ("record_steps", "every", "episode_steps", "repeats"):
         if getattr(args, name) < 1:
             raise ValueError(f"--{name.replace('_', '-')}={getattr(args, name)} must be >= 1")
     if not args.sim_seconds > 0.0:
         raise ValueError(f"--sim-seconds={args.sim_seconds} must be > 0")
+    if not args.physics_seconds >= 0.0:
+        raise ValueError(f"--physics-seconds={args.physics_seconds} must be >= 0")
 
     available = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
     cores: list[int | None] = list(available[:WORKERS]) if len(available) >= WORKERS else [None, None]
@@ -207,20 +252,21 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     states, frame_skip = record_states(args.record_steps, args.every)
     print(f"{len(states)} states x {frame_skip} mj_step per pass; cores {cores}", flush=True)
 
-    solo: dict[str, list[float]] = {"physics": [], "episode": []}
-    pair: dict[str, list[float]] = {"physics": [], "episode": []}
+    fields = Measurement._fields
+    solo: dict[str, list[float]] = {k: [] for k in fields}
+    pair: dict[str, list[float]] = {k: [] for k in fields}
     for rep in range(args.repeats):
-        ((phys, epi),) = measure(states, frame_skip, args.episode_steps, 1, cores[:1])
-        solo["physics"].append(phys)
-        solo["episode"].append(epi)
-        both = measure(states, frame_skip, args.episode_steps, 2, cores)
-        pair["physics"] += [p for p, _ in both]
-        pair["episode"] += [e for _, e in both]
+        (alone,) = measure(states, frame_skip, args.episode_steps, 1, cores[:1], args.physics_seconds)
+        both = measure(states, frame_skip, args.episode_steps, 2, cores, args.physics_seconds)
+        for k in fields:
+            solo[k].append(getattr(alone, k))
+            pair[k] += [getattr(m, k) for m in both]
         print(
-            f"repeat {rep + 1}/{args.repeats}: mj_step solo {phys:.1f} us, pair "
-            + ", ".join(f"{p:.1f}" for p, _ in both)
-            + f" us | expert step solo {epi:.0f} us, pair "
-            + ", ".join(f"{e:.0f}" for _, e in both)
+            f"repeat {rep + 1}/{args.repeats}: mj_step solo {alone.physics:.1f} us "
+            f"(first pass {alone.first_pass:.1f}, last {alone.last_pass:.1f}), pair "
+            + ", ".join(f"{m.physics:.1f} ({m.first_pass:.1f}, {m.last_pass:.1f})" for m in both)
+            + f" us | expert step solo {alone.episode:.0f} us, pair "
+            + ", ".join(f"{m.episode:.0f}" for m in both)
             + " us",
             flush=True,
         )
@@ -239,17 +285,16 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         }
         for mode in ("solo", "pair")
     }
-    slowdown = {k: med["pair"][k] / med["solo"][k] for k in ("physics", "episode")}
+    slowdown = {k: med["pair"][k] / med["solo"][k] for k in fields}
     print()
-    print(f"{'':28s}{'alone':>10s}{'two at once':>14s}{'slow-down':>11s}")
-    print(
-        f"{'mj_step (us per call)':28s}{med['solo']['physics']:10.1f}{med['pair']['physics']:14.1f}"
-        f"{slowdown['physics']:10.2f}x"
-    )
-    print(
-        f"{'expert loop (us per step)':28s}{med['solo']['episode']:10.0f}{med['pair']['episode']:14.0f}"
-        f"{slowdown['episode']:10.2f}x"
-    )
+    print(f"{'':34s}{'alone':>10s}{'two at once':>14s}{'slow-down':>11s}")
+    for key, label, fmt in (
+        ("physics", "mj_step (us per call)", ".1f"),
+        ("first_pass", "  its first pass", ".1f"),
+        ("last_pass", "  its last pass", ".1f"),
+        ("episode", "expert loop (us per step)", ".0f"),
+    ):
+        print(f"{label:34s}{med['solo'][key]:10{fmt}}{med['pair'][key]:14{fmt}}{slowdown[key]:10.2f}x")
     print(
         f"  two workers deliver {2.0 / slowdown['episode']:.2f}x the episodes of one "
         f"(2.00x on independent cores)"
@@ -269,6 +314,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         "states": len(states),
         "frame_skip": frame_skip,
         "episode_steps": args.episode_steps,
+        "physics_seconds": args.physics_seconds,
         "cores": cores,
         "runs": {"solo": solo, "pair": pair},
         "median": med,

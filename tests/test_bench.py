@@ -49,3 +49,16 @@ def test_bench_env_reports_the_paired_ratios(tmp_path: Path) -> None:
         assert 0 < case["ticks"] <= 25 * 20  # 25 steps of 20 ticks (a force_limit stop cuts one short)
         assert 0.0 < case["ratio_env_over_replay"] < 2.0
         assert 0.0 < case["ratio_env_over_raw"] < 2.0
+
+
+def test_parallel_physics_pass_repeats_for_its_duration() -> None:
+    from bench import bench_parallel
+
+    states, frame_skip = bench_parallel.record_states(20, 5)
+    model = bench_parallel._physics_model()
+    overall, passes = bench_parallel.physics_pass(model, states, frame_skip)
+    assert len(passes) == 1 and overall > 0.0
+    overall, passes = bench_parallel.physics_pass(model, states, frame_skip, min_seconds=0.05)
+    assert len(passes) >= 2  # four states x 20 ticks is far less than 50 ms
+    # The overall figure is the mean of equal-sized passes: inside their range (to rounding).
+    assert min(passes) * (1 - 1e-12) <= overall <= max(passes) * (1 + 1e-12)
