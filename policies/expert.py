@@ -20,7 +20,7 @@ section 2:
    progress means the door is blocked: request a safe stop.
 5. ``walk_through``: release the handle over its top keeping the tool on the door
    (Eq. 19), walk sideways until the robot's side lines up with the handle
-   (Eq. 20) and walk forward through the doorway (Eq. 21).
+   (Eq. 20; ``walk_inset`` beyond it) and walk forward through the doorway (Eq. 21).
 
 Decisions the paper leaves open are documented on :class:`ExpertParams`.  All
 positions are in the robot's odometry frame (the paper's GCS, equal to the RCS at
@@ -48,6 +48,7 @@ Script = Generator[FloatArray, FloatArray, Any]
 
 
 PHASES = ("locate_door", "align", "locate_handle", "open_door", "walk_through", "done", "stopped")
+WALK_INSET_MAX = 0.06  # m, largest ExpertParams.walk_inset
 
 
 @dataclass(frozen=True)
@@ -123,6 +124,13 @@ class ExpertParams:
     # 33.5 N m/rad) met 193 N instead of 99 N.
     walk_speed: float = 0.08
     walk_tool_clearance: float = 0.03  # m, tool tip above the lever top while walking through
+    # m, Eq. (20) with an inset: the robot's handle-side edge ends this far beyond the handle, towards
+    # the leaf's free edge (doors put the handle 6-7 cm in from it; the model's backset is 6.5 cm).
+    # The hinge side gets as much more room.  On a door barely wider than the robot the middle
+    # hinge-side leg has to push the leaf open near the hinge, where its leverage is poorest: with
+    # Eq. (20) as printed (0), the five `wide` doors of seeds 3000-3099 whose walk-through met
+    # 150-291 N (one `force_limit`) met 81-96 N with 3 cm (docs/results.md).
+    walk_inset: float = 0.03
     walk_margin: float = 0.45  # m, extra forward walk past Eq. (21)'s distance (unknown wall thickness)
     phase_timeout: dict[str, float] = field(
         default_factory=lambda: {
@@ -133,6 +141,13 @@ class ExpertParams:
             "walk_through": 90.0,
         }
     )  # s of simulated time per phase
+
+    def __post_init__(self) -> None:
+        # Past ~6 cm the handle-side edge would leave a typical leaf (handle backset 6-7 cm).
+        if not (np.isfinite(self.walk_inset) and 0.0 <= self.walk_inset <= WALK_INSET_MAX):
+            raise ValueError(
+                f"ExpertParams.walk_inset={self.walk_inset!r} m must be in [0, {WALK_INSET_MAX:g}] m"
+            )
 
 
 def _check_speeds(params: ExpertParams, max_speed: float) -> None:
@@ -746,9 +761,10 @@ class ExpertPolicy:
         rise = max(p.release_height, home_height - float(self.position @ up))
         target = self.position + up * rise
         yield from self._creep_to(target, hold)
-        # Eq. (20): sideways until the robot's handle-side edge lines up with the handle.
+        # Eq. (20): sideways until the robot's handle-side edge lines up with the handle, here
+        # `walk_inset` beyond it for room on the hinge side.
         width = self.geometry.robot_width
-        lateral_target = float(self.handle_origin @ right) - side * width / 2.0
+        lateral_target = float(self.handle_origin @ right) - side * (width / 2.0 - p.walk_inset)
         target = self.position + right * (lateral_target - float(self.position @ right))
         yield from self._creep_to(target, hold)
         # Eq. (21): forward by foot-to-door + l_R (+ margin), back to the home height on the way.

@@ -276,5 +276,11 @@ def test_a_warm_start_override_gets_the_same_speed_check() -> None:
         ExpertPolicy().warm_start("locate_door", np.zeros(1), search_speed=0.2)
 
 
+@pytest.mark.parametrize("value", [-0.01, 0.2, float("inf")])
+def test_a_walk_inset_past_a_typical_handle_backset_is_refused_with_its_range(value: float) -> None:
+    with pytest.raises(ValueError, match=r"ExpertParams\.walk_inset=.* m must be in \[0, 0\.06\] m"):
+        ExpertParams(walk_inset=value)
+
+
 def test_a_stopping_swing_speed_is_allowed() -> None:
     assert ExpertPolicy(ExpertParams(swing_speed=0.0)).params.swing_speed == 0.0
