@@ -284,3 +284,16 @@ def test_a_walk_inset_past_a_typical_handle_backset_is_refused_with_its_range(va
 
 def test_a_stopping_swing_speed_is_allowed() -> None:
     assert ExpertPolicy(ExpertParams(swing_speed=0.0)).params.swing_speed == 0.0
+
+
+@pytest.mark.slow
+def test_the_expert_walks_through_a_door_barely_wider_than_itself() -> None:
+    from eval.harness import run_episode
+
+    # `wide` seed 3058: a 1.046 m door for a 0.97 m robot, closer 29.5 N m/rad.  With Eq. (20) as
+    # printed (walk_inset 0) the middle hinge-side leg had to push the leaf open right at the hinge,
+    # and the walk-through ended in force_limit at 291 N; 3 cm further from the hinge it meets 90 N.
+    record = run_episode("expert", "wide", 3058)
+    assert record["scenario"]["door_width"] < 1.05
+    assert record["is_success"], record["termination"]
+    assert record["peak_tool_force_by_phase_n"]["walk_through"] < 150.0
