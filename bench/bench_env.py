@@ -236,24 +236,26 @@ def _replay(steps: _Prepared) -> float:
     return time.perf_counter() - t0
 
 
+def _same_state(model: Any, data: Any, expected: FloatArray) -> bool:
+    """Whether ``data``'s physics state (with the warm start) equals ``expected`` bit for bit."""
+    got = np.empty_like(expected)
+    mujoco.mj_getState(model, data, got, REPLAY_STATE)
+    return bool(np.array_equal(got, expected))
+
+
 def check_replay(recording: Recording) -> None:
     """Replay every step and compare its end state with the env's, bit for bit (RuntimeError if not)."""
     prepared = _prepare(recording)
     for entry, end in zip(prepared, recording.ends, strict=True):
         _replay([entry])
-        model, data = entry[0], entry[1]
-        got = np.empty_like(end)
-        mujoco.mj_getState(model, data, got, REPLAY_STATE)
-        if not np.array_equal(got, end):
+        if not _same_state(entry[0], entry[1], end):
             raise RuntimeError("the replay is not bit-identical to the env's physics")
 
 
 def _check_env_state(env: Any, expected: FloatArray) -> None:
     """The env's physics state equals the recording's at the same step, bit for bit."""
     physics = env.unwrapped.physics
-    got = np.empty_like(expected)
-    mujoco.mj_getState(physics.model, physics.data, got, REPLAY_STATE)
-    if not np.array_equal(got, expected):
+    if not _same_state(physics.model, physics.data, expected):
         raise RuntimeError("the timed env run left the recorded trajectory")
 
 
