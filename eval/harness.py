@@ -40,6 +40,7 @@ import math
 import multiprocessing
 import os
 import pickle
+import importlib.metadata
 import platform
 import sys
 import tempfile
@@ -720,6 +721,23 @@ def _run_job(job: dict[str, Any]) -> dict[str, Any]:
         }
 
 
+VERSIONED_PACKAGES = ("mujoco", "numpy", "gymnasium", "stable-baselines3", "torch")
+
+
+def package_versions() -> dict[str, str | None]:
+    """Installed versions of the packages an episode's numbers depend on (None: not installed).
+
+    Read from the package metadata, so that recording them imports nothing (torch is slow to import).
+    """
+    found: dict[str, str | None] = {}
+    for name in VERSIONED_PACKAGES:
+        try:
+            found[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            found[name] = None
+    return found
+
+
 def summarise(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     """The summary statistics of a list of episode records (see :func:`evaluate`)."""
     n = len(records)
@@ -943,6 +961,8 @@ def evaluate(
             "cpu_count": os.cpu_count(),
             "mujoco_gl": os.environ.get("MUJOCO_GL"),
             "argv": list(sys.argv),
+            # Episodes are bit-identical only under the same MuJoCo and numpy builds.
+            "versions": package_versions(),
         },
         "files": {},
         "records": light_records,

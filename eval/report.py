@@ -106,6 +106,12 @@ def results_markdown(results: Mapping[str, Any]) -> str:
             ["throughput (sim s per wall s, all workers)", fmt(results["throughput_sim_s_per_wall_s"])],
         ],
     )
+    versions = (results.get("platform") or {}).get("versions") or {}
+    if versions:
+        lines += [
+            "Software: " + ", ".join(f"{name} {version}" for name, version in versions.items()) + ".",
+            "",
+        ]
     lines += ["## Setting: this suite next to the paper", ""]
     suite = results["suite_setting"]
     rows = [[label, paper, _rule(suite[field])] for label, field, paper in _PAPER_ROWS if field in suite]

@@ -5,9 +5,10 @@
 #      apt is skipped entirely when they are all installed already.
 #   2. A virtualenv in .venv (created with `python3 -m venv` if missing).
 #   3. pip upgraded, torch==2.13.0 first (the CPU wheel on this machine's disk),
-#      then `pip install -e '.[dev]'`.
+#      then `pip install -c constraints.txt -e '.[dev]'` (constraints.txt pins the versions the
+#      published numbers were measured with).
 #
-# A stamp file .venv/.installed-<hash> (hash of pyproject.toml and this script) makes a
+# A stamp file .venv/.installed-<hash> (hash of pyproject.toml, constraints.txt and this script) makes a
 # second run a no-op for step 3. Environment knobs:
 #   PYTHON=python3          interpreter used to create the venv
 #   VENV=.venv              virtualenv location (relative to the repo root)
@@ -92,7 +93,7 @@ else
 fi
 
 # ------------------------------------------------------------------ 3. Python packages
-hash_input="$(cat pyproject.toml scripts/setup_env.sh; echo "extras=$EXTRAS")"
+hash_input="$(cat pyproject.toml constraints.txt scripts/setup_env.sh; echo "extras=$EXTRAS")"
 HASH="$(printf '%s' "$hash_input" | sha256sum | cut -c1-16)"
 STAMP="$VENV/.installed-$HASH"
 
@@ -104,8 +105,8 @@ else
     "${PIP[@]}" install -q --upgrade pip
     log "+ pip install $TORCH_SPEC   (CPU build, before anything else can pull a CUDA one)"
     "${PIP[@]}" install "$TORCH_SPEC"
-    log "+ pip install -e '.[$EXTRAS]'"
-    "${PIP[@]}" install -e ".[$EXTRAS]"
+    log "+ pip install -c constraints.txt -e '.[$EXTRAS]'"
+    "${PIP[@]}" install -c constraints.txt -e ".[$EXTRAS]"
     log "checking imports"
     "$VPY" - <<'PY'
 import gymnasium, mujoco, numpy, stable_baselines3, torch

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
+import mujoco
 import pytest
 
 from eval import cli
@@ -266,6 +267,8 @@ def test_eval_cli_four_episodes_two_workers(tmp_path: Path) -> None:
     assert isinstance(results["wall_time_s"]["median"], float) and results["wall_time_s"]["median"] > 0
     assert isinstance(results["realtime_factor"], float) and results["realtime_factor"] > 0
     assert isinstance(results["total_wall_time_s"], float)
+    versions = results["platform"]["versions"]
+    assert versions["mujoco"] == mujoco.__version__ and versions["numpy"] == np.__version__
     paper = results["paper_setting"]
     assert paper["door_height_m"] == 2.025 and paper["door_width_m"] == 1.13
     assert paper["door_yaw_deg"] == [-45.0, 45.0] and paper["handle_height_m"] == [0.99, 1.03]
@@ -287,6 +290,7 @@ def test_eval_cli_four_episodes_two_workers(tmp_path: Path) -> None:
     md = (out / "results.md").read_text()
     assert "success rate" in md and "2025 mm" in md and "| 10 |" in md
     assert "Peak tool force by phase" in md
+    assert f"mujoco {mujoco.__version__}" in md
     for name in ("episode_traces.png", "success_by_yaw.png", "success_by_handle_offset.png"):
         assert _is_png(out / name), name
         width, height = _png_size(out / name)
