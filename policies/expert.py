@@ -622,12 +622,15 @@ class ExpertPolicy:
         self._set_phase("locate_handle")
         p = self.params
         right, up, forward = self._door_axes()
+        cycles = 0  # search cycles (touch, back off, move sideways) in both directions, for evaluation
         for side in (1.0, -1.0):
             # Back to the aligned start at the start of each direction.
             yield from self._move_to(self.aligned_start)
             travelled = 0.0
             previous_touch: FloatArray | None = None  # the previous cycle's door-face touch
             while travelled < p.search_range:
+                cycles += 1
+                self.estimates["search_cycles"] = cycles
                 # 4a: touch the door, back off into the gap between door and lever.
                 gap = self._plane_distance(self.tool_tip()) - p.rod_radius
                 hit = yield from self._guarded(

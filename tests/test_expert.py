@@ -126,6 +126,8 @@ def test_expert_opens_the_paper_door_and_walks_through_from_a_straight_start() -
     assert info["peak_tool_force"] < 250.0
     phases = [p for _, p in result["expert"].phase_log]
     assert phases == ["locate_door", "align", "locate_handle", "open_door", "walk_through"]
+    # The handle is two search cycles away: the first 0.25 m sideways move stops short of the neck.
+    assert result["expert"].estimates["search_cycles"] == 2
 
 
 def test_handle_depth_ignores_a_door_touch_beside_the_neck() -> None:
@@ -157,21 +159,24 @@ def test_expert_stops_safely_at_a_locked_door() -> None:
 
 @pytest.mark.slow
 @pytest.mark.parametrize(
-    "scenario",
+    ("scenario", "cycles"),
     [
-        {"door_yaw_deg": 45.0, "handle_side": "right"},
-        {"door_yaw_deg": -45.0, "handle_side": "right"},
-        {"door_yaw_deg": 0.0, "handle_side": "left"},
-        {"door_yaw_deg": 0.0, "handle_side": "right", "lateral_offset": 0.3},  # handle 4 cycles away
+        ({"door_yaw_deg": 45.0, "handle_side": "right"}, None),
+        ({"door_yaw_deg": -45.0, "handle_side": "right"}, None),
+        # Four cycles right to the end of the search range, then the handle on the second cycle left.
+        ({"door_yaw_deg": 0.0, "handle_side": "left"}, 6),
+        ({"door_yaw_deg": 0.0, "handle_side": "right", "lateral_offset": 0.3}, 4),
     ],
     ids=["yaw+45", "yaw-45", "handle-left", "handle-far"],
 )
-def test_expert_succeeds_across_the_paper_envelope(scenario: dict) -> None:
+def test_expert_succeeds_across_the_paper_envelope(scenario: dict, cycles: int | None) -> None:
     result = run_expert({"ft_noise_std": 0.0, "lateral_offset": 0.0, **scenario})
     info = result["info"]
     assert info["termination"] == "success", (info["termination"], result["expert"].stop_reason)
     yaw_err, handle_err = _errors(result)
     assert yaw_err < 1.0 and handle_err < 10.0
+    if cycles is not None:
+        assert result["expert"].estimates["search_cycles"] == cycles
 
 
 def test_expert_predict_is_batched_like_an_sb3_model() -> None:
