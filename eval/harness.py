@@ -35,12 +35,12 @@ from __future__ import annotations
 
 import contextlib
 import importlib
+import importlib.metadata
 import json
 import math
 import multiprocessing
 import os
 import pickle
-import importlib.metadata
 import platform
 import sys
 import tempfile

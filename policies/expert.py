@@ -180,9 +180,13 @@ class ExpertPolicy:
     """The paper's state machine; one instance drives one environment.
 
     ``act(obs)`` returns the next action.  ``phase``, ``estimates``, ``stop_requested``
-    and ``stop_reason`` expose its state.  ``predict`` follows Stable-Baselines3's
-    signature and is batched over vectorised environments (one internal
-    controller per environment index), so
+    and ``stop_reason`` expose its state.  ``estimates`` fills in as the phases run: the tare
+    (``ft_bias``, ``touch_threshold``, ``tare_steps``), the door (``door_normal``,
+    ``door_yaw_deg``, ``door_pitch_deg``, ``touches``), the handle search (``search_cycles``,
+    ``handle_origin``, ``handle_side``, ``face_touch_from_previous_cycle`` where that rule
+    applied), the opening (``handle_turn_deg``) and, on a stop, ``failed_phase``.
+    ``predict`` follows Stable-Baselines3's signature and is batched over vectorised
+    environments (one internal controller per environment index), so
     ``stable_baselines3.common.evaluation.evaluate_policy(expert, env)`` works.
     """
 

@@ -15,8 +15,8 @@ import types
 from pathlib import Path
 from typing import Any, ClassVar
 
-import numpy as np
 import mujoco
+import numpy as np
 import pytest
 
 from eval import cli
