@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import contextlib
 import importlib
-import importlib.metadata
 import json
 import math
 import multiprocessing
@@ -56,6 +55,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 import hexdoor_env  # noqa: F401  (registers HexDoor-v0, selects headless rendering)
+from hexdoor_env.versions import package_versions
 
 #: The env :func:`evaluate` runs unless told otherwise.
 DEFAULT_ENV_ID = "HexDoor-v0"
@@ -721,23 +721,6 @@ def _run_job(job: dict[str, Any]) -> dict[str, Any]:
         }
 
 
-VERSIONED_PACKAGES = ("mujoco", "numpy", "gymnasium", "stable-baselines3", "torch")
-
-
-def package_versions() -> dict[str, str | None]:
-    """Installed versions of the packages an episode's numbers depend on (None: not installed).
-
-    Read from the package metadata, so that recording them imports nothing (torch is slow to import).
-    """
-    found: dict[str, str | None] = {}
-    for name in VERSIONED_PACKAGES:
-        try:
-            found[name] = importlib.metadata.version(name)
-        except importlib.metadata.PackageNotFoundError:
-            found[name] = None
-    return found
-
-
 def summarise(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     """The summary statistics of a list of episode records (see :func:`evaluate`)."""
     n = len(records)
@@ -961,7 +944,6 @@ def evaluate(
             "cpu_count": os.cpu_count(),
             "mujoco_gl": os.environ.get("MUJOCO_GL"),
             "argv": list(sys.argv),
-            # Episodes are bit-identical only under the same MuJoCo and numpy builds.
             "versions": package_versions(),
         },
         "files": {},

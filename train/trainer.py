@@ -410,18 +410,13 @@ def _companion(model_zip: Path, kind: str) -> Path | None:
 # ---------------------------------------------------------------------------
 # Training
 # ---------------------------------------------------------------------------
-def _versions() -> dict[str, str]:
-    import mujoco
-    import stable_baselines3
-    import torch
+def _versions() -> dict[str, str | None]:
+    from hexdoor_env.versions import package_versions  # imported late, as hexdoor_env is above
 
+    # The keys as this file's config.yml has always written them (module names, not distributions).
     return {
         "python": platform.python_version(),
-        "stable_baselines3": stable_baselines3.__version__,
-        "torch": torch.__version__,
-        "gymnasium": gym.__version__,
-        "mujoco": mujoco.__version__,
-        "numpy": np.__version__,
+        **{name.replace("-", "_"): version for name, version in package_versions().items()},
     }
 
 
