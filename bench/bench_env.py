@@ -70,6 +70,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 import hexdoor_env  # noqa: F401  (registers HexDoor-v0)
+from hexdoor_env import fastpath
 from bench.bench_scene import pin_to_one_core
 from bench.output import write_result
 
@@ -573,7 +574,8 @@ def print_report(result: dict[str, Any]) -> None:
     print(
         f"\nHexDoor-v0 throughput, one core (cpu {result['cpu']}), {result['env_steps']} env steps "
         f"({result['sim_seconds']:g} s simulated) x {result['repeats']} repeats, "
-        f"frame_skip {result['frame_skip']}, mujoco {result['mujoco']}"
+        f"frame_skip {result['frame_skip']}, mujoco {result['mujoco']}, "
+        f"control layer: {result.get('control_backend', '?')}"
     )
     print("(machines vary ~1.7x between runs: compare only the ratios within this run)")
     load = result["machine"]["load_average_1min"]
@@ -763,6 +765,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
             "load_average_1min": {"start": load_start, "end": _load_average()},
         },
         "mujoco": mujoco.__version__,
+        "control_backend": fastpath.backend(),
         "cpu": core,
         "dt": dt,
         "frame_skip": frame_skip,

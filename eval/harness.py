@@ -55,6 +55,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 import hexdoor_env  # noqa: F401  (registers HexDoor-v0, selects headless rendering)
+from hexdoor_env import fastpath
 from hexdoor_env.versions import package_versions
 
 #: The env :func:`evaluate` runs unless told otherwise.
@@ -945,6 +946,8 @@ def evaluate(
             "mujoco_gl": os.environ.get("MUJOCO_GL"),
             "argv": list(sys.argv),
             "versions": package_versions(),
+            # The C kernels or the numpy reference: the same episodes, at different speeds.
+            "control_backend": fastpath.backend(),
         },
         "files": {},
         "records": light_records,

@@ -23,6 +23,9 @@ _PAPER_ROWS: tuple[tuple[str, str, str], ...] = (
     ("F/T force noise std (N)", "ft_noise_std", "not given (ATI Mini58)"),
 )
 
+#: How results.md names the ``platform.control_backend`` of a run (runs before it have none).
+_CONTROL_LAYERS = {"c": "; control layer: C kernels", "numpy": "; control layer: numpy reference"}
+
 
 def fmt(value: Any, digits: int = 2) -> str:
     """A number with ``digits`` decimals, ``-`` for ``None``; anything else as ``str``."""
@@ -106,10 +109,13 @@ def results_markdown(results: Mapping[str, Any]) -> str:
             ["throughput (sim s per wall s, all workers)", fmt(results["throughput_sim_s_per_wall_s"])],
         ],
     )
-    versions = (results.get("platform") or {}).get("versions") or {}
+    platform = results.get("platform") or {}
+    versions = platform.get("versions") or {}
     if versions:
+        backend = str(platform.get("control_backend"))
+        layer = _CONTROL_LAYERS.get(backend, "")
         lines += [
-            "Software: " + ", ".join(f"{name} {version}" for name, version in versions.items()) + ".",
+            "Software: " + ", ".join(f"{name} {version}" for name, version in versions.items()) + layer + ".",
             "",
         ]
     lines += ["## Setting: this suite next to the paper", ""]

@@ -23,6 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from hexdoor_env import fastpath
+
 FloatArray = NDArray[np.float64]
 
 
@@ -219,6 +221,25 @@ class MassDamper:
             (ticks, 6).  The state is *not* advanced: call :meth:`commit`.
         """
         table = self._table(ticks)
+        kernels = fastpath.kernels
+        if kernels is not None and ticks >= 2:  # the same arithmetic in C (hexdoor_env/fastpath.py)
+            poses = np.empty((ticks, 4, 4))
+            velocities = np.empty((ticks, 6))
+            action_gcs = np.ascontiguousarray(action, dtype=np.float64)
+            kernels.rollout(
+                self.pose,
+                self.velocity,
+                action_gcs,
+                self._scale,
+                table.inv_damping,
+                table.decay,
+                table.rise,
+                table.decay_sum_dt,
+                table.ticks_dt,
+                poses,
+                velocities,
+            )
+            return poses, velocities
         v0 = self.velocity
         v_inf = self.wrench_gcs(action) * table.inv_damping
         velocities = table.decay * v0 + table.rise * v_inf

@@ -30,13 +30,16 @@ about a third of the cost of the same steps in numpy).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
+
+from hexdoor_env import fastpath
 
 from hexdoor_env.geometry import DEFAULT_GEOMETRY, NUM_LEGS, RobotGeometry
 
@@ -99,6 +102,7 @@ class _LegData:
     cos_limit: float  # cos(u_joint_limit)
     sin_limit: float  # sin(u_joint_limit)
     k: _Scalars  # the scalars the 1 kHz code combines with arrays
+    packed: FloatArray  # rot, trans, lo, hi and the scalars, for the C kernel (_fastpath.c, LD_*)
 
 
 class _Scalars(NamedTuple):
@@ -150,6 +154,7 @@ def _leg_data(geometry: RobotGeometry) -> _LegData:
         u_limit=limit,
         cos_limit=float(np.cos(limit)),
         sin_limit=float(np.sin(limit)),
+        packed=np.empty(0),
         k=_Scalars(
             *(
                 np.array(value)
@@ -170,11 +175,27 @@ def _leg_data(geometry: RobotGeometry) -> _LegData:
             )
         ),
     )
+    data = dataclasses.replace(data, packed=_pack_leg_data(data))
     if len(_CACHE) > 64:  # many throw-away geometries (tests, sweeps): do not grow without bound
         _CACHE.clear()
     # The entry keeps ``geometry`` alive, so its id cannot be recycled while it is cached.
     _CACHE[id(geometry)] = (geometry, data)
     return data
+
+
+def _pack_leg_data(data: _LegData) -> FloatArray:
+    """The constants of the batched IK in the layout of ``_fastpath.c`` (its ``LD_*`` offsets)."""
+    k = data.k
+    scalars = (k.s, k.h_u, k.h_s, k.dd, k.minus_2du, k.const, k.cos_limit, k.sin_limit, k.tiny)
+    return np.concatenate(
+        [
+            data.rot.ravel(),
+            data.trans.ravel(),
+            np.broadcast_to(data.lo, (NUM_LEGS, 3)).ravel(),
+            np.broadcast_to(data.hi, (NUM_LEGS, 3)).ravel(),
+            np.array([float(v) for v in scalars]),
+        ]
+    )
 
 
 # ---------------------------------------------------------------------------
@@ -422,6 +443,15 @@ def inverse_kinematics_batch(
     n = poses.shape[0]
     if poses.shape != (n, 4, 4) or arr.shape != (n, NUM_LEGS, 3):
         raise ValueError(f"need body_poses (n, 4, 4) and feet (n, 6, 3), got {poses.shape} and {arr.shape}")
+    kernels = fastpath.kernels
+    if kernels is not None:  # the same arithmetic in C (hexdoor_env/fastpath.py)
+        poses = np.ascontiguousarray(poses)
+        arr = np.ascontiguousarray(arr)
+        lengths = np.empty((n, NUM_LEGS, 3))
+        ok = np.ones(n, dtype=bool)
+        if kernels.ik_batch(poses, arr, data.packed, lengths, ok) >= 0:
+            return lengths, ok
+        # Non-finite input: the reference below handles it.
     # One count for the usual all-finite case; the per-tick flags only when it fails.
     all_finite = np.count_nonzero(np.isfinite(poses)) + np.count_nonzero(np.isfinite(arr)) == (
         poses.size + arr.size
@@ -961,6 +991,19 @@ def _points_to_matrix(body_pts: list[Vec3], ground_pts: list[Vec3], origin: Vec3
     )
 
 
+def _mean_point(points: list[Vec3]) -> Vec3:
+    """The mean of the points, summed left to right.
+
+    Not ``sum()``: from Python 3.12 on it compensates its rounding, and the C kernel
+    (``_fastpath.c``) and every Python version must add the same way.
+    """
+    sx = sy = sz = 0.0
+    for x, y, z in points:
+        sx, sy, sz = sx + x, sy + y, sz + z
+    n = len(points)
+    return sx / n, sy / n, sz / n
+
+
 class _GroundFit:
     """Eq 5's fit of the body to ``n >= 3`` planted feet, in Python floats.
 
@@ -974,14 +1017,16 @@ class _GroundFit:
         self.n = len(ground)
         self.ground: list[Vec3] = [(x, y, z) for x, y, z in ground.tolist()]
         if self.n > 3:
-            n = self.n
-            cx = sum(p[0] for p in self.ground) / n
-            cy = sum(p[1] for p in self.ground) / n
-            cz = sum(p[2] for p in self.ground) / n
+            cx, cy, cz = _mean_point(self.ground)
             self.centroid = (cx, cy, cz)
             self.centred = [(x - cx, y - cy, z - cz) for x, y, z in self.ground]
+            packed = [float(self.n), *self.centroid, *(v for p in self.centred for v in p)]
         else:
-            self.frame = _trilateration_frame(self.ground)
+            self.frame = f = _trilateration_frame(self.ground)
+            packed = [3.0, *f.p1, *f.ex, *f.ey, *f.ez, f.d, f.i, f.j, f.sign]
+            packed += [v for p in self.ground for v in p]
+        #: The fit in the layout of ``_fastpath.c`` (its ``GF_*`` offsets).
+        self.packed = np.array(packed)
 
     def solve(self, body_pts: list[Vec3], guess: Mat3 | None = None) -> tuple[Mat3, Vec3]:
         """``^G_R R`` and ``^G O_R`` from the feet in the body frame (in the order of ``ground``).
@@ -996,10 +1041,7 @@ class _GroundFit:
         return _polar_rotation(_points_to_matrix(body_pts, self.ground, origin)), origin
 
     def _kabsch(self, body_pts: list[Vec3], guess: Mat3 | None) -> tuple[Mat3, Vec3]:
-        n = self.n
-        bx = sum(p[0] for p in body_pts) / n
-        by = sum(p[1] for p in body_pts) / n
-        bz = sum(p[2] for p in body_pts) / n
+        bx, by, bz = _mean_point(body_pts)
         # The cross-covariance sum_i (g_i - g)(b_i - b)^T.
         h00 = h01 = h02 = h10 = h11 = h12 = h20 = h21 = h22 = 0.0
         for (gx, gy, gz), (x, y, z) in zip(self.centred, body_pts, strict=True):
@@ -1128,6 +1170,8 @@ class _Stance(NamedTuple):
     idx: IndexArray  # 0-based rows
     rows: list[int]  # the same, as Python ints
     frames: list[tuple[float, ...]]  # per leg: its LCS axes (row-major 3x3) and origin in the RCS
+    row_tuple: tuple[int, ...]  # ``rows`` for the C kernel
+    packed_frames: FloatArray  # ``frames`` for the C kernel, (n, 12)
 
 
 class _WarmConstants(NamedTuple):
@@ -1236,6 +1280,28 @@ class StanceEstimator:
         self.geometry = geometry
         self._data = _leg_data(geometry)
         self._k = _warm_constants(self._data)
+        k = self._k
+        #: The constants of the warm solve and the rotation fits for ``_fastpath.c`` (``WC_*``).
+        self._packed = np.array(
+            [
+                k.s,
+                k.h_s,
+                k.h_s2,
+                k.half_const,
+                k.a_per_rho,
+                k.inv_dd,
+                k.quarter_inv_du,
+                k.c_min,
+                k.residual_tol,
+                _WARM_MAX_STEPS,
+                _WARM_MIN_STEPS,
+                _WARM_STEP_TOL,
+                _ROTATION_MAX_STEPS,
+                _ROTATION_STEP_TOL,
+                _POLAR_MIN_DET,
+            ],
+            dtype=np.float64,
+        )
         self._stances: dict[tuple[int, ...], _Stance] = {}
         self._fit_key: tuple[tuple[int, ...], bytes] | None = None
         self._fit: _GroundFit | None = None
@@ -1253,10 +1319,43 @@ class StanceEstimator:
         """Body pose ``^G_R T``: arguments, result and errors as :func:`body_pose_from_stance`."""
         stance = self._stance(legs)
         len_all, feet_all = _stance_arrays(lengths, feet)
+        kernels = fastpath.kernels
+        if kernels is not None:  # the warm path in C (hexdoor_env/fastpath.py)
+            pose = self._estimate_in_c(kernels, len_all, feet_all, stance)
+            if pose is not None:
+                return pose
         body = self._feet_in_body(len_all, stance, feet_all)
         rot, origin = self._ground_fit(feet_all, stance).solve(body, self._rotation)
         self._rotation = rot  # only a start for the next fit: its result is checked
         return _pose_matrix(rot, origin)
+
+    def _estimate_in_c(
+        self, kernels: Any, len_all: FloatArray, feet_all: FloatArray, stance: _Stance
+    ) -> FloatArray | None:
+        """The pose by ``_fastpath.stance_estimate``, or None where the Python must solve it.
+
+        The kernel hands back every case that needs the quartic or the SVD, and a foothold set
+        the fit rejects raises in the Python path, with the state changes it makes there.
+        """
+        try:
+            fit = self._ground_fit(feet_all, stance)
+        except ValueError:
+            return None
+        pose = np.empty((4, 4))
+        solved = kernels.stance_estimate(
+            np.ascontiguousarray(len_all),
+            stance.row_tuple,
+            stance.packed_frames,
+            self._packed,
+            self._omega,
+            fit.packed,
+            self._rotation,
+            pose,
+        )
+        if solved is None:
+            return None
+        self._rotation, self._omega = solved
+        return pose
 
     def _stance(self, legs: Sequence[int]) -> _Stance:
         key = legs if isinstance(legs, tuple) else tuple(legs)
@@ -1265,7 +1364,8 @@ class StanceEstimator:
             leg_list, idx = _stance_index(key)
             data = self._data
             frames = [tuple(data.rot[i].ravel().tolist() + data.trans[i].tolist()) for i in idx]
-            stance = _Stance(leg_list, idx, idx.tolist(), frames)
+            rows = idx.tolist()
+            stance = _Stance(leg_list, idx, rows, frames, tuple(rows), np.array(frames))
             self._stances[key] = stance
         return stance
 

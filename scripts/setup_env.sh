@@ -6,10 +6,11 @@
 #   2. A virtualenv in .venv (created with `python3 -m venv` if missing).
 #   3. pip upgraded, torch==2.13.0 first (the CPU wheel on this machine's disk),
 #      then `pip install -c constraints.txt -e '.[dev]'` (constraints.txt pins the versions the
-#      published numbers were measured with).
+#      published numbers were measured with), which also compiles the C kernels (setup.py).
+#   4. A check that the C kernels import (rebuilt if their module went missing).
 #
-# A stamp file .venv/.installed-<hash> (hash of pyproject.toml, constraints.txt and this script) makes a
-# second run a no-op for step 3. Environment knobs:
+# A stamp file .venv/.installed-<hash> (hash of pyproject.toml, setup.py, the C source,
+# constraints.txt and this script) makes a second run a no-op for step 3. Environment knobs:
 #   PYTHON=python3          interpreter used to create the venv
 #   VENV=.venv              virtualenv location (relative to the repo root)
 #   HEXDOOR_EXTRAS=dev      extras for the editable install (e.g. "dev,train")
@@ -24,7 +25,8 @@ PYTHON="${PYTHON:-python3}"
 VENV="${VENV:-.venv}"
 EXTRAS="${HEXDOOR_EXTRAS:-dev}"
 TORCH_SPEC="torch==2.13.0"
-APT_PACKAGES=(libosmesa6 libegl1 libgl1 libglx-mesa0 libegl-mesa0 libgl1-mesa-dri ffmpeg)
+# gcc and libc6-dev build the optional C kernels of the control layer (hexdoor_env/_fastpath.c).
+APT_PACKAGES=(libosmesa6 libegl1 libgl1 libglx-mesa0 libegl-mesa0 libgl1-mesa-dri ffmpeg gcc libc6-dev)
 
 log() { printf '[setup_env +%ss] %s\n' "$SECONDS" "$*"; }
 die() { printf '[setup_env] ERROR: %s\n' "$*" >&2; exit 1; }
@@ -93,7 +95,7 @@ else
 fi
 
 # ------------------------------------------------------------------ 3. Python packages
-hash_input="$(cat pyproject.toml constraints.txt scripts/setup_env.sh; echo "extras=$EXTRAS")"
+hash_input="$(cat pyproject.toml setup.py hexdoor_env/_fastpath.c constraints.txt scripts/setup_env.sh; echo "extras=$EXTRAS")"
 HASH="$(printf '%s' "$hash_input" | sha256sum | cut -c1-16)"
 STAMP="$VENV/.installed-$HASH"
 
@@ -118,6 +120,19 @@ PY
     rm -f "$VENV"/.installed-*
     : > "$STAMP"
     log "wrote stamp $STAMP"
+fi
+
+# ------------------------------------------------------------------ 4. the C kernels
+# pip builds them with the editable install (setup.py); a checkout whose built module went
+# missing gets it back here.  Without them the env runs its numpy reference: same results, slower.
+if ! "$VPY" -c 'import hexdoor_env._fastpath' >/dev/null 2>&1; then
+    log "+ pip install --no-deps -e .   (building the C kernels)"
+    "$VPY" -m pip install -q --no-deps -e . || true
+fi
+if "$VPY" -c 'import hexdoor_env._fastpath' >/dev/null 2>&1; then
+    log "C kernels of the control layer: built (hexdoor_env/_fastpath.c)"
+else
+    log "WARNING: the C kernels did not build (no C compiler or Python headers?); the env runs its numpy reference"
 fi
 
 log "done in ${SECONDS}s ($REPO_ROOT/$VENV)"

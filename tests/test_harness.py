@@ -34,6 +34,7 @@ from eval.harness import (
     summarise,
     wilson_interval,
 )
+from hexdoor_env import fastpath
 from policies.scripted import ScriptedPolicy
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -269,6 +270,7 @@ def test_eval_cli_four_episodes_two_workers(tmp_path: Path) -> None:
     assert isinstance(results["total_wall_time_s"], float)
     versions = results["platform"]["versions"]
     assert versions["mujoco"] == mujoco.__version__ and versions["numpy"] == np.__version__
+    assert results["platform"]["control_backend"] == fastpath.backend()
     paper = results["paper_setting"]
     assert paper["door_height_m"] == 2.025 and paper["door_width_m"] == 1.13
     assert paper["door_yaw_deg"] == [-45.0, 45.0] and paper["handle_height_m"] == [0.99, 1.03]
@@ -291,6 +293,8 @@ def test_eval_cli_four_episodes_two_workers(tmp_path: Path) -> None:
     assert "success rate" in md and "2025 mm" in md and "| 10 |" in md
     assert "Peak tool force by phase" in md
     assert f"mujoco {mujoco.__version__}" in md
+    layer = {"c": "C kernels", "numpy": "numpy reference"}[fastpath.backend()]
+    assert f"control layer: {layer}." in md
     for name in ("episode_traces.png", "success_by_yaw.png", "success_by_handle_offset.png"):
         assert _is_png(out / name), name
         width, height = _png_size(out / name)

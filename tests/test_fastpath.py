@@ -1,0 +1,281 @@
+"""The C kernels of the control layer (``hexdoor_env/_fastpath.c``) are bit-identical to the reference.
+
+Each kernel transcribes numpy or Python-float code operation for operation, so the tests compare
+bytes (``tobytes``: signed zeros included), not tolerances: the C and numpy backends must give the
+same episodes.  The kernels follow the rounding of the pinned numpy (constraints.txt) on this
+project's machines; a numpy whose matrix products round differently makes these tests fail, which
+is the news they exist to give.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from collections.abc import Iterator
+from types import ModuleType
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from numpy.typing import NDArray
+
+import hexdoor_env  # noqa: F401  (registers HexDoor-v0)
+from hexdoor_env import fastpath
+from hexdoor_env import kinematics as kin
+from hexdoor_env.body_control import MassDamper
+from hexdoor_env.geometry import DEFAULT_GEOMETRY
+
+FloatArray = NDArray[np.float64]
+KERNELS = fastpath.kernels
+needs_kernels = pytest.mark.skipif(
+    os.environ.get("HEXDOOR_FASTPATH", "1").strip().lower() in ("0", "false", "no", "off"),
+    reason="HEXDOOR_FASTPATH=0 switches the C kernels off on purpose",
+)
+
+
+@pytest.fixture
+def restore_backend() -> Iterator[None]:
+    """Run the numpy / Python-float reference for the duration of a block (see ``_with``)."""
+    yield
+    fastpath.kernels = KERNELS
+
+
+def _with(kernels: ModuleType | None) -> None:
+    fastpath.kernels = kernels
+
+
+def _rotation(axis: FloatArray, angle: float) -> FloatArray:
+    k = axis / np.linalg.norm(axis)
+    kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + np.sin(angle) * kx + (1.0 - np.cos(angle)) * (kx @ kx)
+
+
+@needs_kernels
+def test_the_kernels_are_built_and_selected() -> None:
+    # `pip install -e .` (make setup) compiles them; without them every test below would compare
+    # the reference with itself.
+    assert KERNELS is not None, "hexdoor_env._fastpath is not built: run `make setup` (needs a C compiler)"
+    assert fastpath.backend() == "c"
+
+
+def test_switching_the_kernels_off_selects_numpy() -> None:
+    code = "from hexdoor_env import fastpath; print(fastpath.backend(), fastpath.kernels)"
+    env = {**os.environ, "HEXDOOR_FASTPATH": "0"}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["numpy", "None"]
+
+
+# ---------------------------------------------------------------------------
+# Eq. 7
+# ---------------------------------------------------------------------------
+def _rollout_cases() -> Iterator[tuple[FloatArray, FloatArray, FloatArray, int]]:
+    rng = np.random.default_rng(3)
+    start = np.eye(4)
+    turned = np.eye(4)
+    turned[:3, :3] = _rotation(np.array([0.2, 1.0, -0.1]), 0.7)
+    turned[:3, 3] = [0.3, 0.01, -1.2]
+    axes = np.eye(6)
+    for pose in (start, turned):
+        for ticks in (2, 3, 20, 41):
+            yield pose, np.zeros(6), rng.uniform(-1, 1, 6), ticks
+            yield pose, rng.normal(0, 0.05, 6), rng.uniform(-1, 1, 6), ticks
+            for axis in axes:  # one axis at a time: rotations with exact zeros in them
+                yield pose, np.zeros(6), axis, ticks
+                yield pose, 0.1 * axis, -axis, ticks
+            yield pose, np.zeros(6), np.zeros(6), ticks  # at rest: nothing moves
+            # Turns of radians per step (no robot does that) round differently in every operation.
+            yield pose, rng.normal(0, 30.0, 6), rng.uniform(-1, 1, 6), ticks
+
+
+@needs_kernels
+def test_rollout_is_bit_identical(restore_backend: None) -> None:
+    body = MassDamper()
+    count = 0
+    for pose, velocity, action, ticks in _rollout_cases():
+        results = []
+        for kernels in (KERNELS, None):
+            _with(kernels)
+            body.reset(pose)
+            body.velocity = velocity.copy()
+            results.append(body.rollout(action, ticks))
+        (p_c, v_c), (p_ref, v_ref) = results
+        assert p_c.tobytes() == p_ref.tobytes(), (pose, velocity, action, ticks)
+        assert v_c.tobytes() == v_ref.tobytes(), (pose, velocity, action, ticks)
+        count += 1
+    assert count == 2 * 4 * (2 + 12 + 2)
+
+
+@needs_kernels
+def test_rollout_checks_its_buffers() -> None:
+    assert KERNELS is not None
+    body = MassDamper()
+    table = body._table(5)
+    poses, velocities = np.empty((5, 4, 4)), np.empty((5, 6))
+    args = [body.pose, body.velocity, np.zeros(6), body._scale, table.inv_damping, table.decay]
+    args += [table.rise, table.decay_sum_dt, table.ticks_dt]
+    with pytest.raises(ValueError, match="action must hold 6 float64 values, got 5"):
+        KERNELS.rollout(*args[:2], np.zeros(5), *args[3:], poses, velocities)
+    with pytest.raises(ValueError, match="inconsistent tick counts"):
+        KERNELS.rollout(*args, np.empty((4, 4, 4)), velocities)
+    with pytest.raises(ValueError, match="C-contiguous float64"):
+        KERNELS.rollout(*args[:2], np.zeros(6, dtype=np.float32), *args[3:], poses, velocities)
+
+
+# ---------------------------------------------------------------------------
+# Eqs 2-3
+# ---------------------------------------------------------------------------
+def _ik_inputs(rng: np.random.Generator, n: int, reach: float) -> tuple[FloatArray, FloatArray]:
+    """``n`` poses around home and the home feet moved by up to ``reach`` (m): far ones are unreachable."""
+    poses = np.broadcast_to(np.eye(4), (n, 4, 4)).copy()
+    for pose in poses:
+        pose[:3, :3] = _rotation(rng.normal(size=3), rng.uniform(-0.2, 0.2))
+        pose[:3, 3] = rng.uniform(-reach, reach, 3)
+    feet = DEFAULT_GEOMETRY.home_feet_rcs + rng.uniform(-reach, reach, (n, 6, 3))
+    return poses, feet
+
+
+@needs_kernels
+@pytest.mark.parametrize("reach", [0.01, 0.08, 0.3])
+def test_ik_batch_is_bit_identical(restore_backend: None, reach: float) -> None:
+    rng = np.random.default_rng(int(reach * 100))
+    flags = []
+    for n in (1, 2, 20, 33):
+        poses, feet = _ik_inputs(rng, n, reach)
+        _with(KERNELS)
+        lengths_c, ok_c = kin.inverse_kinematics_batch(poses, feet)
+        _with(None)
+        lengths_ref, ok_ref = kin.inverse_kinematics_batch(poses, feet)
+        assert lengths_c.tobytes() == lengths_ref.tobytes()
+        assert ok_c.dtype == ok_ref.dtype and np.array_equal(ok_c, ok_ref)
+        flags.extend(ok_ref.tolist())
+    if reach == 0.01:
+        assert all(flags)  # every tick reachable
+    if reach == 0.3:
+        assert not any(flags)  # the flags of unreachable ticks come from the kernel too
+
+
+@needs_kernels
+def test_ik_batch_hands_non_finite_input_to_the_reference(restore_backend: None) -> None:
+    poses, feet = _ik_inputs(np.random.default_rng(5), 4, 0.01)
+    feet[2, 3, 1] = np.nan
+    poses[3, 0, 3] = np.inf
+    _with(KERNELS)
+    lengths_c, ok_c = kin.inverse_kinematics_batch(poses, feet)
+    _with(None)
+    lengths_ref, ok_ref = kin.inverse_kinematics_batch(poses, feet)
+    assert ok_c.tolist() == ok_ref.tolist() == [True, True, False, False]
+    assert lengths_c.tobytes() == lengths_ref.tobytes()
+    assert np.isfinite(lengths_c).all()
+
+
+# ---------------------------------------------------------------------------
+# Eq. 5
+# ---------------------------------------------------------------------------
+def _stance_stream(seed: int) -> list[tuple[FloatArray, FloatArray, tuple[int, ...]]]:
+    """Measured chain lengths, commanded feet and stance legs of an env run that walks and turns."""
+    env = gym.make("HexDoor-v0").unwrapped
+    env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    stream = []
+    for i in range(240):
+        action = rng.uniform(-1, 1, 6) if i % 80 < 40 else np.array([-1.0, 0, 0.4, 0, 0.6, 0])
+        env.step(action)
+        lengths = env.physics.chain_lengths()
+        stream.append((lengths.copy(), env.controller.gait.feet.copy(), tuple(env._stance_legs)))
+    env.close()
+    return stream
+
+
+@needs_kernels
+def test_stance_estimate_is_bit_identical_along_a_run(restore_backend: None) -> None:
+    stream = _stance_stream(4)
+    results = []
+    for kernels in (KERNELS, None):
+        _with(kernels)
+        estimator = kin.StanceEstimator()
+        poses = [estimator.estimate(lengths, feet, legs).tobytes() for lengths, feet, legs in stream]
+        results.append((poses, estimator._omega, estimator._rotation, estimator.fallback_legs))
+    assert results[0] == results[1]
+    stances = {legs for _, _, legs in stream}
+    assert {(1, 3, 5), (2, 4, 6), (1, 2, 3, 4, 5, 6)} <= stances  # three feet and six
+    assert 0 < results[0][3] < len(stream)  # some legs needed the quartic, most did not
+
+
+@needs_kernels
+@pytest.mark.parametrize("legs", [(1, 2, 4, 5), (1, 2, 3, 4, 6), (6, 1, 3)])
+def test_stance_estimate_of_other_stances_is_bit_identical(
+    restore_backend: None, legs: tuple[int, ...]
+) -> None:
+    rng = np.random.default_rng(len(legs))
+    feet = DEFAULT_GEOMETRY.home_feet_rcs + rng.uniform(-0.01, 0.01, (6, 3)) * [1, 0, 1]
+    results = []
+    for kernels in (KERNELS, None):
+        _with(kernels)
+        estimator = kin.StanceEstimator()
+        poses = []
+        for t in np.linspace(0.0, 1.0, 25):
+            pose = np.eye(4)
+            pose[:3, :3] = _rotation(np.array([0.1, 1.0, 0.3]), 0.05 * np.sin(6 * t))
+            pose[:3, 3] = [0.02 * t, 0.005 * np.sin(9 * t), -0.03 * t]
+            lengths = kin.inverse_kinematics(pose, feet)
+            poses.append(estimator.estimate(lengths, feet, legs).tobytes())
+        results.append((poses, estimator._omega, estimator._rotation))
+    assert results[0] == results[1]
+
+
+@needs_kernels
+def test_stance_estimate_raises_as_the_reference(restore_backend: None) -> None:
+    feet = DEFAULT_GEOMETRY.home_feet_rcs.copy()
+    lengths = kin.inverse_kinematics(np.eye(4), feet)
+    collinear = feet.copy()
+    collinear[[0, 2, 4], 2] = 0.0
+    collinear[[0, 2, 4], 0] = [0.0, 0.1, 0.2]
+    messages = []
+    for kernels in (KERNELS, None):
+        _with(kernels)
+        estimator = kin.StanceEstimator()
+        estimator.estimate(lengths, feet, (1, 3, 5))
+        with pytest.raises(ValueError) as err:
+            estimator.estimate(lengths, collinear, (1, 3, 5))
+        messages.append((str(err.value), estimator._omega))
+        with pytest.raises(ValueError, match="lengths must have shape"):
+            estimator.estimate(lengths[:5], feet, (1, 3, 5))
+    assert messages[0] == messages[1]
+
+
+# ---------------------------------------------------------------------------
+# The whole env
+# ---------------------------------------------------------------------------
+def _episode(kernels: ModuleType | None, actions: list[FloatArray], seed: int) -> list[bytes]:
+    _with(kernels)
+    env = gym.make("HexDoor-v0")
+    obs, info = env.reset(seed=seed)
+    record = [obs.tobytes(), repr(sorted(info.items())).encode()]
+    for action in actions:
+        obs, reward, terminated, truncated, info = env.step(action)
+        record += [obs.tobytes(), np.float64(reward).tobytes(), repr(sorted(info.items())).encode()]
+        if terminated or truncated:
+            obs, info = env.reset(seed=seed + 1)
+            record.append(obs.tobytes())
+    env.close()
+    return record
+
+
+@needs_kernels
+@pytest.mark.parametrize(
+    "stream",
+    ["random", "walk_and_turn", "push"],
+)
+def test_episodes_are_bit_identical_on_both_backends(restore_backend: None, stream: str) -> None:
+    rng = np.random.default_rng(8)
+    if stream == "random":
+        actions = [rng.uniform(-1, 1, 6) for _ in range(250)]
+    elif stream == "walk_and_turn":
+        actions = [np.array([-1.0, 0, 0, 0, 0, 0])] * 120 + [np.array([0, 0, -0.5, 0, 1.0, 0])] * 130
+    else:  # into the latched door until the force limit, then again from the next scenario
+        actions = [np.array([0, 0, -1.0, 0, 0, 0])] * 400
+    c_run = _episode(KERNELS, actions, seed=21)
+    reference_run = _episode(None, actions, seed=21)
+    assert len(c_run) == len(reference_run)
+    assert c_run == reference_run
