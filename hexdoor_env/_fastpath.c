@@ -8,6 +8,8 @@
  *   rollout          body_control.MassDamper.rollout (Eq. 7 and the Rodrigues rotations)
  *   ik_batch         kinematics.inverse_kinematics_batch (Eqs 2-3 and the reachability flags)
  *   stance_estimate  kinematics.StanceEstimator.estimate (Eq. 5, warm-started)
+ *   foot_offsets     gait.TripodGait.offset_list and _predicted_offsets (the step decisions)
+ *   gait_ticks       gait.TripodGait.plan's per-tick foot targets and stance flags
  *
  * Elementwise numpy operations are IEEE-exact, so they are written out as they are.  Matrix
  * products are not: numpy hands 2-D products to OpenBLAS, whose kernels accumulate
@@ -681,12 +683,150 @@ fail:
     return NULL;
 }
 
+/* ------------------------------------------------------------------ the 3-3 gait */
+/*
+ * foot_offsets(feet, nominal_xz, pose, velocity, horizon) -> list of 6 floats
+ *
+ * TripodGait.offset_list(pose) when velocity is None, else TripodGait._predicted_offsets(pose,
+ * velocity, horizon): each foot's horizontal offset from nominal in the body frame, with the body
+ * where ``velocity`` takes it in ``horizon`` seconds (gait.rotation_vector_rows for the turn).
+ */
+static PyObject *fp_foot_offsets(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
+    (void)self;
+    if (expect_args(nargs, 5, "foot_offsets") < 0) return NULL;
+    Buf b[4];
+    memset(b, 0, sizeof(b));
+    PyObject *result = NULL;
+    int predict = args[3] != Py_None;
+    double horizon = PyFloat_AsDouble(args[4]);
+    if (horizon == -1.0 && PyErr_Occurred()) return NULL;
+    if (get_doubles(args[0], &b[0], 18, 0, "feet") < 0) goto done;
+    if (get_doubles(args[1], &b[1], 12, 0, "nominal_xz") < 0) goto done;
+    if (get_doubles(args[2], &b[2], 16, 0, "pose") < 0) goto done;
+    if (predict && get_doubles(args[3], &b[3], 6, 0, "velocity") < 0) goto done;
+    {
+        const double *feet = D(b[0]), *nominal = D(b[1]), *P = D(b[2]);
+        double r[9] = {P[0], P[1], P[2], P[4], P[5], P[6], P[8], P[9], P[10]};
+        double o[3] = {P[3], P[7], P[11]};
+        if (predict) {
+            const double *v = D(b[3]);
+            /* rotation_vector_rows(w * horizon) */
+            double x = v[3] * horizon, y = v[4] * horizon, z = v[5] * horizon;
+            double angle = sqrt((x * x + y * y) + z * z);
+            double half = 0.5 * angle;
+            double kk = sin(half) / (1e-300 > angle ? 1e-300 : angle);
+            double qx = kk * x, qy = kk * y, qz = kk * z;
+            double ax = qx + qx, ay = qy + qy, az = qz + qz;
+            double c = cos(half);
+            double wx = c * ax, wy = c * ay, wz = c * az;
+            double d = cos(angle);
+            double e[9] = {ax * qx + d, ax * qy - wz, ax * qz + wy, ay * qx + wz, ay * qy + d,
+                           ay * qz - wx, az * qx - wy, az * qy + wx, az * qz + d};
+            double turned[9];
+            mul_nn(e, r, turned); /* Exp(w h) R */
+            memcpy(r, turned, sizeof(r));
+            for (int i = 0; i < 3; i++) o[i] = o[i] + v[i] * horizon;
+        }
+        result = PyList_New(NUM_LEGS);
+        if (result == NULL) goto done;
+        for (int leg = 0; leg < NUM_LEGS; leg++) {
+            const double *f = feet + 3 * leg;
+            double dx = f[0] - o[0], dy = f[1] - o[1], dz = f[2] - o[2];
+            double x = ((dx * r[0] + dy * r[3]) + dz * r[6]) - nominal[2 * leg];
+            double z = ((dx * r[2] + dy * r[5]) + dz * r[8]) - nominal[2 * leg + 1];
+            PyObject *value = PyFloat_FromDouble(sqrt(x * x + z * z));
+            if (value == NULL) {
+                Py_CLEAR(result);
+                goto done;
+            }
+            PyList_SET_ITEM(result, leg, value);
+        }
+    }
+done:
+    release(b, 4);
+    return result;
+}
+
+/*
+ * gait_ticks(feet, swing_legs, swing_start, swing_travel, blend, lift, landed, out_feet, out_stance)
+ *
+ * TripodGait.plan's arrays: every foot at ``feet`` (6, 3) on every tick and standing, except the
+ * legs of ``swing_legs`` (a tuple of 0-based legs, empty while all stand), which follow
+ * ``swing_start + blend * swing_travel`` lifted by ``lift`` and stand once ``landed``.
+ */
+static PyObject *fp_gait_ticks(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
+    (void)self;
+    if (expect_args(nargs, 9, "gait_ticks") < 0) return NULL;
+    PyObject *legs = args[1];
+    if (!PyTuple_Check(legs) || PyTuple_GET_SIZE(legs) > NUM_LEGS) {
+        PyErr_SetString(PyExc_ValueError, "swing_legs must be a tuple of at most 6 leg indices");
+        return NULL;
+    }
+    int n_swing = (int)PyTuple_GET_SIZE(legs);
+    int leg_of[NUM_LEGS];
+    for (int j = 0; j < n_swing; j++) {
+        long leg = PyLong_AsLong(PyTuple_GET_ITEM(legs, j));
+        if (leg < 0 || leg >= NUM_LEGS) {
+            if (!PyErr_Occurred()) PyErr_SetString(PyExc_ValueError, "swing_legs must be leg indices 0..5");
+            return NULL;
+        }
+        leg_of[j] = (int)leg;
+    }
+    Buf b[8];
+    memset(b, 0, sizeof(b));
+    if (get_doubles(args[0], &b[0], 18, 0, "feet") < 0) goto fail;
+    if (get_doubles(args[7], &b[1], -1, 1, "out_feet") < 0) goto fail;
+    Py_ssize_t ticks = b[1].view.len / (18 * 8);
+    if (b[1].view.len != ticks * 18 * 8) {
+        PyErr_SetString(PyExc_ValueError, "out_feet must have shape (ticks, 6, 3)");
+        goto fail;
+    }
+    if (get_bytes(args[8], &b[2], ticks * NUM_LEGS, "out_stance") < 0) goto fail;
+    if (n_swing > 0) {
+        if (get_doubles(args[2], &b[3], 3 * n_swing, 0, "swing_start") < 0) goto fail;
+        if (get_doubles(args[3], &b[4], 3 * n_swing, 0, "swing_travel") < 0) goto fail;
+        if (get_doubles(args[4], &b[5], ticks, 0, "blend") < 0) goto fail;
+        if (get_doubles(args[5], &b[6], ticks, 0, "lift") < 0) goto fail;
+        if (get_bytes(args[6], &b[7], ticks, "landed") < 0) goto fail;
+    }
+    {
+        const double *feet = D(b[0]);
+        double *out = D(b[1]);
+        unsigned char *stance = (unsigned char *)b[2].view.buf;
+        for (Py_ssize_t t = 0; t < ticks; t++) {
+            memcpy(out + 18 * t, feet, 18 * sizeof(double));
+            memset(stance + NUM_LEGS * t, 1, NUM_LEGS);
+        }
+        if (n_swing > 0) {
+            const double *start = D(b[3]), *travel = D(b[4]), *blend = D(b[5]), *lift = D(b[6]);
+            const unsigned char *landed = (const unsigned char *)b[7].view.buf;
+            for (Py_ssize_t t = 0; t < ticks; t++) {
+                for (int j = 0; j < n_swing; j++) {
+                    double *f = out + 18 * t + 3 * leg_of[j];
+                    for (int c = 0; c < 3; c++) f[c] = start[3 * j + c] + blend[t] * travel[3 * j + c];
+                    f[1] += lift[t];
+                    stance[NUM_LEGS * t + leg_of[j]] = landed[t];
+                }
+            }
+        }
+    }
+    release(b, 8);
+    Py_RETURN_NONE;
+fail:
+    release(b, 8);
+    return NULL;
+}
+
 /* ------------------------------------------------------------------ module */
 static PyMethodDef methods[] = {
     {"rollout", (PyCFunction)(void (*)(void))fp_rollout, METH_FASTCALL,
      "MassDamper.rollout for ticks >= 2 (see body_control.py)."},
     {"ik_batch", (PyCFunction)(void (*)(void))fp_ik_batch, METH_FASTCALL,
      "inverse_kinematics_batch's arithmetic (see kinematics.py)."},
+    {"foot_offsets", (PyCFunction)(void (*)(void))fp_foot_offsets, METH_FASTCALL,
+     "TripodGait.offset_list / _predicted_offsets (see gait.py)."},
+    {"gait_ticks", (PyCFunction)(void (*)(void))fp_gait_ticks, METH_FASTCALL,
+     "TripodGait.plan's per-tick arrays (see gait.py)."},
     {"stance_estimate", (PyCFunction)(void (*)(void))fp_stance_estimate, METH_FASTCALL,
      "StanceEstimator.estimate's warm path (see kinematics.py)."},
     {NULL, NULL, 0, NULL},

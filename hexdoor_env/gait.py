@@ -38,6 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from hexdoor_env import fastpath
 from hexdoor_env.body_control import rotation_vector_rows, rotation_vectors_to_matrices
 from hexdoor_env.geometry import DEFAULT_GEOMETRY, TRIPODS, RobotGeometry
 
@@ -50,6 +51,7 @@ TRIPOD_INDICES: tuple[NDArray[np.int64], NDArray[np.int64]] = (
     np.array(TRIPODS[1]) - 1,
 )
 _TRIPOD_LISTS = tuple(idx.tolist() for idx in TRIPOD_INDICES)  # the same, as Python ints
+_TRIPOD_TUPLES = tuple(tuple(legs) for legs in _TRIPOD_LISTS)  # the same, for the C kernels
 Mat3 = tuple[float, float, float, float, float, float, float, float, float]  # row-major 3x3
 
 
@@ -135,6 +137,7 @@ class TripodGait:
         self.params = params or GaitParams()
         self._nominal = geometry.home_feet_rcs  # (6, 3) feet in the RCS at home
         self._nominal_xz = [(x, z) for x, _, z in self._nominal.tolist()]
+        self._nominal_xz_array = np.array(self._nominal_xz)  # for the C kernels
         self._profiles: dict[tuple[float, int, float], tuple[FloatArray, FloatArray, BoolArray]] = {}
         self.reset(geometry.home_feet_rcs)
 
@@ -156,6 +159,11 @@ class TripodGait:
 
     def offset_list(self, pose: FloatArray) -> list[float]:
         """:meth:`offsets` as a list of Python floats."""
+        kernels = fastpath.kernels
+        if kernels is not None:  # the same arithmetic in C (hexdoor_env/fastpath.py)
+            return kernels.foot_offsets(
+                self.feet, self._nominal_xz_array, np.ascontiguousarray(pose, dtype=np.float64), None, 0.0
+            )
         (r00, r01, r02, x), (r10, r11, r12, y), (r20, r21, r22, z) = pose[:3].tolist()
         return self._offsets_at((r00, r01, r02, r10, r11, r12, r20, r21, r22), (x, y, z))
 
@@ -178,6 +186,15 @@ class TripodGait:
 
     def _predicted_offsets(self, pose: FloatArray, velocity: FloatArray, horizon: float) -> list[float]:
         """``offset_list(predict_pose(pose, velocity, horizon))``, in Python floats."""
+        kernels = fastpath.kernels
+        if kernels is not None:  # the same arithmetic in C
+            return kernels.foot_offsets(
+                self.feet,
+                self._nominal_xz_array,
+                np.ascontiguousarray(pose, dtype=np.float64),
+                np.ascontiguousarray(velocity, dtype=np.float64),
+                float(horizon),
+            )
         vx, vy, vz, wx, wy, wz = velocity.tolist()
         (r00, r01, r02, x), (r10, r11, r12, y), (r20, r21, r22, z) = pose[:3].tolist()
         turn = rotation_vector_rows(wx * horizon, wy * horizon, wz * horizon)
@@ -258,6 +275,17 @@ class TripodGait:
         """
         if self.swing_tripod < 0 and not hold:
             self._maybe_start_swing(pose, velocity)
+        kernels = fastpath.kernels
+        if kernels is not None:  # the same arrays, filled in C
+            feet = np.empty((ticks, 6, 3))
+            stance = np.empty((ticks, 6), dtype=bool)
+            if self.swing_tripod >= 0:
+                blend, lift, landed = self._swing_ticks(ticks, dt)
+                swing = (_TRIPOD_TUPLES[self.swing_tripod], self._swing_start, self._swing_travel)
+                kernels.gait_ticks(self.feet, *swing, blend, lift, landed, feet, stance)
+            else:
+                kernels.gait_ticks(self.feet, (), None, None, None, None, None, feet, stance)
+            return feet, stance
         feet = np.empty((ticks, 6, 3))
         feet[:] = self.feet
         stance = np.ones((ticks, 6), dtype=bool)

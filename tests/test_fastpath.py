@@ -24,6 +24,7 @@ import hexdoor_env  # noqa: F401  (registers HexDoor-v0)
 from hexdoor_env import fastpath
 from hexdoor_env import kinematics as kin
 from hexdoor_env.body_control import MassDamper
+from hexdoor_env.gait import TripodGait
 from hexdoor_env.geometry import DEFAULT_GEOMETRY
 
 FloatArray = NDArray[np.float64]
@@ -242,6 +243,48 @@ def test_stance_estimate_raises_as_the_reference(restore_backend: None) -> None:
         with pytest.raises(ValueError, match="lengths must have shape"):
             estimator.estimate(lengths[:5], feet, (1, 3, 5))
     assert messages[0] == messages[1]
+
+
+# ---------------------------------------------------------------------------
+# The 3-3 gait
+# ---------------------------------------------------------------------------
+@needs_kernels
+def test_foot_offsets_are_bit_identical(restore_backend: None) -> None:
+    rng = np.random.default_rng(6)
+    gait = TripodGait()
+    for case in range(60):
+        gait.feet = DEFAULT_GEOMETRY.home_feet_rcs + rng.uniform(-0.05, 0.05, (6, 3))
+        pose = np.eye(4)
+        pose[:3, :3] = _rotation(rng.normal(size=3), rng.uniform(-0.8, 0.8))
+        pose[:3, 3] = rng.uniform(-0.5, 0.5, 3)
+        velocity = rng.normal(0, 0.1, 6)
+        if case % 3 == 0:
+            velocity[3:] = 0.0  # no turn: the rotation is exactly the identity
+        results = []
+        for kernels in (KERNELS, None):
+            _with(kernels)
+            results.append((gait.offset_list(pose), gait._predicted_offsets(pose, velocity, 0.4)))
+        assert results[0] == results[1]
+
+
+@needs_kernels
+def test_gait_plan_is_bit_identical_along_a_walk(restore_backend: None) -> None:
+    actions = [np.array([-1.0, 0, 0, 0, 0, 0])] * 150 + [np.array([0.3, 0, -0.6, 0, 0.8, 0])] * 150
+    actions += [np.zeros(6)] * 60  # at rest: the legs re-centre
+    runs = []
+    for kernels in (KERNELS, None):
+        _with(kernels)
+        body, gait = MassDamper(), TripodGait()
+        record = []
+        for step, action in enumerate(actions):
+            poses, velocities = body.rollout(action, 20)
+            feet, stance = gait.plan(body.pose, body.velocity, 20, 0.001, hold=step % 50 == 49)
+            record += [feet.tobytes(), stance.tobytes(), repr(gait.stance_legs()).encode()]
+            body.commit(poses[-1], velocities[-1])
+            gait.advance(20, 0.001)
+        runs.append((record, gait.steps_taken))
+    assert runs[0] == runs[1]
+    assert runs[0][1] >= 10  # it walked
 
 
 # ---------------------------------------------------------------------------
