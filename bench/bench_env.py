@@ -27,7 +27,10 @@ Run ``python -m bench.bench_env [--json PATH] [--seconds S]``.  In one process, 
    speed the env keeps (the cost of its Python, and any slow-down of ``mj_step`` it causes), and
    ``env/raw``, which also counts that the cases' physics is dearer than the standing robot's (tool
    contact, a swinging tripod, random scenarios).  Pairs a fraction of a second apart are what makes
-   these ratios hold on a machine whose speed swings from second to second;
+   these ratios hold on a machine whose speed swings from second to second.  When the C kernels of
+   the control layer are built (``hexdoor_env/fastpath.py``), a fourth member joins each chunk: a
+   twin env stepping the same stream on the numpy reference (its physics checked against the same
+   recording), for its ``env/replay`` and the kernels' speed-up, measured in the same pairs;
 4. **profile**: one more pass of each stream with timers wrapped around ``mujoco.mj_step``, the control
    layer (``controller.plan`` and inside it the Eq. 7 rollout, the gait and the batched IK; the touch
    reflex ``controller.stop_body``), the observation ``_get_obs`` (and inside it Eq. 5, the env's
@@ -279,52 +282,80 @@ def paired_run(case: EnvCase, recording: Recording, raw: tuple[Any, Any], chunk:
     Returns the throughputs summed over the chunks and the medians (and quartiles) of the
     per-chunk ratios.
     """
-    env = case.env
-    rng = case.start()
-    step = env.step
+    kernels = fastpath.kernels
+    # With the C kernels built, a twin env runs the same stream on the numpy reference (the kernels
+    # switched off around its steps): the same physics, bit for bit, at the reference's speed.
+    members: dict[str, tuple[EnvCase, np.random.Generator, Any]] = {"env": (case, case.start(), kernels)}
+    twin: EnvCase | None = None
+    if kernels is not None:
+        twin = EnvCase(case.name, case.action, case.options, env=gym.make(ENV_ID))
+        members["reference"] = (twin, twin.start(), None)
     prepared = _prepare(recording)
-    env_walls: list[float] = []
-    replay_walls: list[float] = []
-    raw_walls: list[float] = []
+    walls_of: dict[str, list[float]] = {name: [] for name in (*members, "replay", "raw")}
     ticks: list[int] = []
+    ended = dict.fromkeys(members, False)  # whether a member's last step ended an episode (and reset)
 
-    ended = [False]  # whether the last env step of the chunk ended an episode (and reset the env)
-
-    def run_env(count: int) -> float:
+    def run_env(name: str, count: int) -> float:
+        member, rng, backend = members[name]
+        env = member.env
+        step = env.step
         reset_wall = 0.0
-        t0 = time.perf_counter()
-        for _ in range(count):
-            _, _, terminated, truncated, _ = step(case.action(rng))
-            ended[0] = terminated or truncated
-            if ended[0]:
-                t1 = time.perf_counter()
-                env.reset(options=case.reset_options())
-                reset_wall += time.perf_counter() - t1
-        return time.perf_counter() - t0 - reset_wall
+        fastpath.kernels = backend
+        try:
+            t0 = time.perf_counter()
+            for _ in range(count):
+                _, _, terminated, truncated, _ = step(member.action(rng))
+                ended[name] = terminated or truncated
+                if ended[name]:
+                    t1 = time.perf_counter()
+                    env.reset(options=member.reset_options())
+                    reset_wall += time.perf_counter() - t1
+            return time.perf_counter() - t0 - reset_wall
+        finally:
+            fastpath.kernels = kernels
 
     def timed(name: str, part: _Prepared, n_ticks: int) -> float:
-        if name == "env":
-            return run_env(len(part))
+        if name in members:
+            return run_env(name, len(part))
         if name == "replay":
             return _replay(part)
         return _raw_ticks(raw[0], raw[1], n_ticks)
 
-    names = ("env", "replay", "raw")
+    names = tuple(walls_of)
     for index, first in enumerate(range(0, len(prepared), chunk)):
         part = prepared[first : first + chunk]
         n_ticks = sum(len(entry[4]) for entry in part)
-        order = names[index % 3 :] + names[: index % 3]
+        shift = index % len(names)
+        order = names[shift:] + names[:shift]
         walls = {name: timed(name, part, n_ticks) for name in order}
-        if not ended[0]:  # after a reset the env is no longer at the recorded end state
-            _check_env_state(env, recording.ends[first + len(part) - 1])
-        env_walls.append(walls["env"])
-        replay_walls.append(walls["replay"])
-        raw_walls.append(walls["raw"])
+        for name, (member, _, _) in members.items():
+            if not ended[name]:  # after a reset the env is no longer at the recorded end state
+                _check_env_state(member.env, recording.ends[first + len(part) - 1])
+        for name, wall in walls.items():
+            walls_of[name].append(wall)
         ticks.append(n_ticks)
+    if twin is not None:
+        twin.env.close()
+    env_walls, replay_walls, raw_walls = walls_of["env"], walls_of["replay"], walls_of["raw"]
     # Same ticks in each pair: the throughput ratio is the inverse ratio of the wall times.
     over_replay = [r / e for r, e in zip(replay_walls, env_walls, strict=True)]
     over_raw = [r / e for r, e in zip(raw_walls, env_walls, strict=True)]
+    reference: dict[str, Any] = {}
+    if twin is not None:
+        ref_walls = walls_of["reference"]
+        ref_over_replay = [r / e for r, e in zip(replay_walls, ref_walls, strict=True)]
+        speedup = [r / e for r, e in zip(ref_walls, env_walls, strict=True)]
+        reference = {
+            "reference_ticks_per_s": sum(ticks) / sum(ref_walls),
+            "reference_ratio_env_over_replay": float(statistics.median(ref_over_replay)),
+            "reference_ratio_env_over_replay_quartiles": [
+                float(q) for q in np.percentile(ref_over_replay, [25, 75])
+            ],
+            "speedup_over_reference": float(statistics.median(speedup)),
+            "speedup_over_reference_quartiles": [float(q) for q in np.percentile(speedup, [25, 75])],
+        }
     return {
+        **reference,
         "chunk_env_steps": chunk,
         "chunks": len(ticks),
         "ticks": int(sum(ticks)),
@@ -627,6 +658,23 @@ def print_report(result: dict[str, Any]) -> None:
         "slow-down of mj_step it causes); env/raw also counts that the cases' physics is dearer than the "
         "standing robot's"
     )
+    with_reference = [c for c in paired["cases"].values() if "reference_ratio_env_over_replay" in c]
+    if with_reference:
+        print(
+            "\nthe same chunks on a twin env running the numpy reference of the control layer (C kernels "
+            "off; its physics checked bit-identical to the recording too), timed in the same rotation"
+        )
+        head = f"{'case':8s} {'ref tick/s':>11s} {'ref env/replay':>22s} {'C speed-up over ref':>24s}"
+        print(head)
+        print("-" * len(head))
+        for name, case in paired["cases"].items():
+            q1, q3 = case["reference_ratio_env_over_replay_quartiles"]
+            s1, s3 = case["speedup_over_reference_quartiles"]
+            print(
+                f"{name:8s} {case['reference_ticks_per_s']:11.0f} "
+                f"{case['reference_ratio_env_over_replay']:7.3f} ({q1:.3f}-{q3:.3f}) "
+                f"{case['speedup_over_reference']:10.3f}x ({s1:.3f}-{s3:.3f})"
+            )
 
     print("\nper-part profile of one env step (us per env step, % of env.step)")
     names = list(result["profile"])

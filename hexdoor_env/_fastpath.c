@@ -56,15 +56,15 @@ static int get_doubles(PyObject *obj, Buf *b, Py_ssize_t count, int writable, co
     return 0;
 }
 
-static int get_bytes(PyObject *obj, Buf *b, Py_ssize_t count, const char *name) {
+/* A C-contiguous array of ``count`` one-byte items (numpy bool). */
+static int get_bytes(PyObject *obj, Buf *b, Py_ssize_t count, int writable, const char *name) {
     b->held = 0;
-    if (PyObject_GetBuffer(obj, &b->view, PyBUF_C_CONTIGUOUS | PyBUF_WRITABLE) < 0) {
+    if (PyObject_GetBuffer(obj, &b->view, PyBUF_C_CONTIGUOUS | (writable ? PyBUF_WRITABLE : 0)) < 0) {
         return -1;
     }
     b->held = 1;
     if (b->view.itemsize != 1 || b->view.len != count) {
-        PyErr_Format(PyExc_ValueError, "%s must be a writable C-contiguous array of %zd bytes", name,
-                     count);
+        PyErr_Format(PyExc_ValueError, "%s must be a C-contiguous array of %zd bytes", name, count);
         return -1;
     }
     return 0;
@@ -250,7 +250,7 @@ static PyObject *fp_ik_batch(PyObject *self, PyObject *const *args, Py_ssize_t n
     if (get_doubles(args[1], &b[1], n * 18, 0, "feet") < 0) goto fail;
     if (get_doubles(args[2], &b[2], LD_SIZE, 0, "leg_data") < 0) goto fail;
     if (get_doubles(args[3], &b[3], n * 18, 1, "out_lengths") < 0) goto fail;
-    if (get_bytes(args[4], &b[4], n, "out_ok") < 0) goto fail;
+    if (get_bytes(args[4], &b[4], n, 1, "out_ok") < 0) goto fail;
     {
         const double *poses = D(b[0]), *feet = D(b[1]), *ld = D(b[2]);
         double *out = D(b[3]);
@@ -781,13 +781,13 @@ static PyObject *fp_gait_ticks(PyObject *self, PyObject *const *args, Py_ssize_t
         PyErr_SetString(PyExc_ValueError, "out_feet must have shape (ticks, 6, 3)");
         goto fail;
     }
-    if (get_bytes(args[8], &b[2], ticks * NUM_LEGS, "out_stance") < 0) goto fail;
+    if (get_bytes(args[8], &b[2], ticks * NUM_LEGS, 1, "out_stance") < 0) goto fail;
     if (n_swing > 0) {
         if (get_doubles(args[2], &b[3], 3 * n_swing, 0, "swing_start") < 0) goto fail;
         if (get_doubles(args[3], &b[4], 3 * n_swing, 0, "swing_travel") < 0) goto fail;
         if (get_doubles(args[4], &b[5], ticks, 0, "blend") < 0) goto fail;
         if (get_doubles(args[5], &b[6], ticks, 0, "lift") < 0) goto fail;
-        if (get_bytes(args[6], &b[7], ticks, "landed") < 0) goto fail;
+        if (get_bytes(args[6], &b[7], ticks, 0, "landed") < 0) goto fail;
     }
     {
         const double *feet = D(b[0]);
