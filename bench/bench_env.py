@@ -600,13 +600,22 @@ def vec_run(n_envs: int, subprocess: bool, vec_steps: int) -> dict[str, float]:
 # ---------------------------------------------------------------------------
 # Report
 # ---------------------------------------------------------------------------
+_LAYER_NAMES = {"c": "C kernels", "numpy": "numpy reference"}
+
+
+def _with_quartiles(case: dict[str, Any], key: str, unit: str = "") -> str:
+    """``case[key]`` and its quartiles (``case[key + "_quartiles"]``), e.g. ``  0.833 (0.768-0.861)``."""
+    q1, q3 = case[key + "_quartiles"]
+    return f"{case[key]:7.3f}{unit} ({q1:.3f}-{q3:.3f})"
+
+
 def print_report(result: dict[str, Any]) -> None:
     """The tables on stdout."""
     print(
         f"\nHexDoor-v0 throughput, one core (cpu {result['cpu']}), {result['env_steps']} env steps "
         f"({result['sim_seconds']:g} s simulated) x {result['repeats']} repeats, "
         f"frame_skip {result['frame_skip']}, mujoco {result['mujoco']}, "
-        f"control layer: {result.get('control_backend', '?')}"
+        f"control layer: {_LAYER_NAMES.get(result.get('control_backend', ''), '?')}"
     )
     print("(machines vary ~1.7x between runs: compare only the ratios within this run)")
     load = result["machine"]["load_average_1min"]
@@ -645,13 +654,11 @@ def print_report(result: dict[str, Any]) -> None:
     print(head)
     print("-" * len(head))
     for name, case in paired["cases"].items():
-        q1, q3 = case["ratio_env_over_replay_quartiles"]
-        r1, r3 = case["ratio_env_over_raw_quartiles"]
         print(
             f"{name:8s} {case['chunks']:6d} {case['env_ticks_per_s']:11.0f} "
             f"{case['replay_ticks_per_s']:14.0f} {case['raw_ticks_per_s']:11.0f} "
-            f"{case['ratio_env_over_replay']:7.3f} ({q1:.3f}-{q3:.3f}) "
-            f"{case['ratio_env_over_raw']:7.3f} ({r1:.3f}-{r3:.3f}) {RATIO_GOAL:5.2f}"
+            f"{_with_quartiles(case, 'ratio_env_over_replay')} "
+            f"{_with_quartiles(case, 'ratio_env_over_raw')} {RATIO_GOAL:5.2f}"
         )
     print(
         "env/replay: the share of its own physics' speed the env keeps (the cost of its Python, and any "
@@ -668,12 +675,10 @@ def print_report(result: dict[str, Any]) -> None:
         print(head)
         print("-" * len(head))
         for name, case in paired["cases"].items():
-            q1, q3 = case["reference_ratio_env_over_replay_quartiles"]
-            s1, s3 = case["speedup_over_reference_quartiles"]
             print(
                 f"{name:8s} {case['reference_ticks_per_s']:11.0f} "
-                f"{case['reference_ratio_env_over_replay']:7.3f} ({q1:.3f}-{q3:.3f}) "
-                f"{case['speedup_over_reference']:10.3f}x ({s1:.3f}-{s3:.3f})"
+                f"{_with_quartiles(case, 'reference_ratio_env_over_replay')} "
+                f"{_with_quartiles(case, 'speedup_over_reference', 'x'):>24s}"
             )
 
     print("\nper-part profile of one env step (us per env step, % of env.step)")

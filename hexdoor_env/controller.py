@@ -10,7 +10,9 @@ caller writes them to ``data.ctrl`` tick by tick.
 Everything here is in the robot's odometry frame (the paper's GCS, equal to the
 RCS at the task start) and uses only commanded or measured quantities.  The
 whole step is computed as arrays over its ticks, so no Python loop over legs
-or ticks touches the IK.
+or ticks touches the IK.  Where they are built, C kernels do the arithmetic of
+the rollout, the gait and the IK with bit-identical results
+(:mod:`hexdoor_env.fastpath`).
 
 What happens to the action at the edge of the workspace: if the commanded body
 would take a standing leg out of its stroke or U-joint range, the body stops at

@@ -1,9 +1,11 @@
 """The optional C kernels of the 1 kHz control layer, and the switch between them and numpy.
 
-``hexdoor_env/_fastpath.c`` transcribes three functions of the control layer operation for
+``hexdoor_env/_fastpath.c`` transcribes five pieces of the control layer operation for
 operation: :meth:`~hexdoor_env.body_control.MassDamper.rollout` (Eq. 7),
-:func:`~hexdoor_env.kinematics.inverse_kinematics_batch` (Eqs 2-3) and
-:meth:`~hexdoor_env.kinematics.StanceEstimator.estimate` (Eq. 5).  Their results are
+:func:`~hexdoor_env.kinematics.inverse_kinematics_batch` (Eqs 2-3),
+:meth:`~hexdoor_env.kinematics.StanceEstimator.estimate` (Eq. 5) and, in
+:class:`~hexdoor_env.gait.TripodGait`, the feet's offsets from nominal and the per-tick foot
+targets of :meth:`~hexdoor_env.gait.TripodGait.plan`.  Their results are
 bit-identical to the numpy and Python-float code, which stays the reference and runs whenever
 the kernels are absent, switched off, or hand a case back (non-finite input, a leg whose warm
 start fails, a one-tick rollout).  The kernels only remove numpy's per-call overhead, which is

@@ -25,7 +25,9 @@ sequence of numpy operations on ``(6,)`` or ``(6, 4)`` arrays, so their cost is 
 overhead (see the timings in ``tests/test_kinematics.py``).  The once-per-step Eq 5 path works on
 3-vectors, 3x3 matrices and at most six legs, where even that overhead dominates, so it uses
 Python floats (measured after ``mj_step``, which evicts numpy's code and data from the caches:
-about a third of the cost of the same steps in numpy).
+about a third of the cost of the same steps in numpy).  Where the C kernels are built
+(:mod:`hexdoor_env.fastpath`), :func:`inverse_kinematics_batch` and :class:`StanceEstimator` hand
+the same arithmetic to them, with bit-identical results; this code stays the reference.
 """
 
 from __future__ import annotations

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from bench import bench_env
+from hexdoor_env import fastpath
 
 
 def test_replay_is_the_envs_physics_bit_for_bit() -> None:
@@ -49,6 +50,14 @@ def test_bench_env_reports_the_paired_ratios(tmp_path: Path) -> None:
         assert 0 < case["ticks"] <= 25 * 20  # 25 steps of 20 ticks (a force_limit stop cuts one short)
         assert 0.0 < case["ratio_env_over_replay"] < 2.0
         assert 0.0 < case["ratio_env_over_raw"] < 2.0
+        if fastpath.kernels is not None:
+            # The twin on the numpy reference ran the same chunks (its physics checked against the
+            # same recording, else paired_run raises).
+            assert 0.0 < case["reference_ratio_env_over_replay"] < 2.0
+            assert 0.0 < case["speedup_over_reference"] < 5.0
+        else:  # the env itself runs the reference: no twin
+            assert "speedup_over_reference" not in case
+    assert result["control_backend"] == fastpath.backend()
 
 
 def test_parallel_physics_pass_repeats_for_its_duration() -> None:
