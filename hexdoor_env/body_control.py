@@ -225,11 +225,11 @@ class MassDamper:
         if kernels is not None and ticks >= 2:  # the same arithmetic in C (hexdoor_env/fastpath.py)
             poses = np.empty((ticks, 4, 4))
             velocities = np.empty((ticks, 6))
-            action_gcs = np.ascontiguousarray(action, dtype=np.float64)
+            action_rcs = np.ascontiguousarray(action, dtype=np.float64)
             kernels.rollout(
-                self.pose,
-                self.velocity,
-                action_gcs,
+                np.ascontiguousarray(self.pose, dtype=np.float64),
+                np.ascontiguousarray(self.velocity, dtype=np.float64),
+                action_rcs,
                 self._scale,
                 table.inv_damping,
                 table.decay,

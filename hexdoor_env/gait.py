@@ -152,6 +152,10 @@ class TripodGait:
         self.steps_taken = 0
         self._just_landed = -1
 
+    def _feet_array(self) -> FloatArray:
+        """``feet`` as the C kernels take it (a no-op for the gait's own array)."""
+        return np.ascontiguousarray(self.feet, dtype=np.float64)
+
     # -- decisions ------------------------------------------------------------
     def offsets(self, pose: FloatArray) -> FloatArray:
         """Horizontal offset of each planted foot from nominal in the body frame (6,)."""
@@ -162,7 +166,11 @@ class TripodGait:
         kernels = fastpath.kernels
         if kernels is not None:  # the same arithmetic in C (hexdoor_env/fastpath.py)
             return kernels.foot_offsets(
-                self.feet, self._nominal_xz_array, np.ascontiguousarray(pose, dtype=np.float64), None, 0.0
+                self._feet_array(),
+                self._nominal_xz_array,
+                np.ascontiguousarray(pose, dtype=np.float64),
+                None,
+                0.0,
             )
         (r00, r01, r02, x), (r10, r11, r12, y), (r20, r21, r22, z) = pose[:3].tolist()
         return self._offsets_at((r00, r01, r02, r10, r11, r12, r20, r21, r22), (x, y, z))
@@ -189,7 +197,7 @@ class TripodGait:
         kernels = fastpath.kernels
         if kernels is not None:  # the same arithmetic in C
             return kernels.foot_offsets(
-                self.feet,
+                self._feet_array(),
                 self._nominal_xz_array,
                 np.ascontiguousarray(pose, dtype=np.float64),
                 np.ascontiguousarray(velocity, dtype=np.float64),
@@ -281,10 +289,12 @@ class TripodGait:
             stance = np.empty((ticks, 6), dtype=bool)
             if self.swing_tripod >= 0:
                 blend, lift, landed = self._swing_ticks(ticks, dt)
-                swing = (_TRIPOD_TUPLES[self.swing_tripod], self._swing_start, self._swing_travel)
-                kernels.gait_ticks(self.feet, *swing, blend, lift, landed, feet, stance)
+                start = np.ascontiguousarray(self._swing_start, dtype=np.float64)
+                travel = np.ascontiguousarray(self._swing_travel, dtype=np.float64)
+                swing = (_TRIPOD_TUPLES[self.swing_tripod], start, travel)
+                kernels.gait_ticks(self._feet_array(), *swing, blend, lift, landed, feet, stance)
             else:
-                kernels.gait_ticks(self.feet, (), None, None, None, None, None, feet, stance)
+                kernels.gait_ticks(self._feet_array(), (), None, None, None, None, None, feet, stance)
             return feet, stance
         feet = np.empty((ticks, 6, 3))
         feet[:] = self.feet

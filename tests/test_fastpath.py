@@ -287,6 +287,25 @@ def test_gait_plan_is_bit_identical_along_a_walk(restore_backend: None) -> None:
     assert runs[0][1] >= 10  # it walked
 
 
+@needs_kernels
+def test_kernels_take_what_the_reference_takes(restore_backend: None) -> None:
+    # A Fortran-ordered pose, float32 feet, a strided velocity: the wrappers convert them as numpy would.
+    pose = np.asfortranarray(np.eye(4))
+    pose[:3, :3] = _rotation(np.array([0.0, 1.0, 0.2]), 0.3)
+    feet32 = (DEFAULT_GEOMETRY.home_feet_rcs + 0.01).astype(np.float32)
+    velocity = np.linspace(-0.1, 0.1, 12)[::2]
+    results = []
+    for kernels in (KERNELS, None):
+        _with(kernels)
+        body, gait = MassDamper(), TripodGait()
+        body.pose, body.velocity = pose, velocity
+        gait.feet = feet32
+        poses, _ = body.rollout(np.full(6, 0.5), 20)
+        feet, stance = gait.plan(pose, velocity, 20, 0.001)
+        results.append((poses.tobytes(), feet.tobytes(), stance.tobytes(), gait.offset_list(pose)))
+    assert results[0] == results[1]
+
+
 # ---------------------------------------------------------------------------
 # The whole env
 # ---------------------------------------------------------------------------
