@@ -600,7 +600,10 @@ def vec_run(n_envs: int, subprocess: bool, vec_steps: int) -> dict[str, float]:
 # ---------------------------------------------------------------------------
 # Report
 # ---------------------------------------------------------------------------
-_LAYER_NAMES = {"c": "C kernels", "numpy": "numpy reference"}
+def _print_head(head: str) -> None:
+    """A table's header line, underlined."""
+    print(head)
+    print("-" * len(head))
 
 
 def _with_quartiles(case: dict[str, Any], key: str, unit: str = "") -> str:
@@ -615,7 +618,7 @@ def print_report(result: dict[str, Any]) -> None:
         f"\nHexDoor-v0 throughput, one core (cpu {result['cpu']}), {result['env_steps']} env steps "
         f"({result['sim_seconds']:g} s simulated) x {result['repeats']} repeats, "
         f"frame_skip {result['frame_skip']}, mujoco {result['mujoco']}, "
-        f"control layer: {_LAYER_NAMES.get(result.get('control_backend', ''), '?')}"
+        f"control layer: {fastpath.BACKEND_LABELS.get(result.get('control_backend', ''), '?')}"
     )
     print("(machines vary ~1.7x between runs: compare only the ratios within this run)")
     load = result["machine"]["load_average_1min"]
@@ -627,8 +630,7 @@ def print_report(result: dict[str, Any]) -> None:
         f"{'case':8s} {'env st/s':>9s} {'min':>7s} {'max':>7s} {'sim s/s':>8s} {'phys st/s':>10s} "
         f"{'env/raw':>8s} {'goal':>5s} {'resets':>6s} {'st/s w/o resets':>16s} {'contact':>7s}"
     )
-    print(head)
-    print("-" * len(head))
+    _print_head(head)
     for name, case in result["env"].items():
         print(
             f"{name:8s} {case['env_steps_per_s']:9.1f} {case['env_steps_per_s_min']:7.1f} "
@@ -651,8 +653,7 @@ def print_report(result: dict[str, Any]) -> None:
         f"{'case':8s} {'chunks':>6s} {'env tick/s':>11s} {'replay tick/s':>14s} {'raw tick/s':>11s} "
         f"{'env/replay':>20s} {'env/raw':>20s} {'goal':>5s}"
     )
-    print(head)
-    print("-" * len(head))
+    _print_head(head)
     for name, case in paired["cases"].items():
         print(
             f"{name:8s} {case['chunks']:6d} {case['env_ticks_per_s']:11.0f} "
@@ -665,15 +666,13 @@ def print_report(result: dict[str, Any]) -> None:
         "slow-down of mj_step it causes); env/raw also counts that the cases' physics is dearer than the "
         "standing robot's"
     )
-    with_reference = [c for c in paired["cases"].values() if "reference_ratio_env_over_replay" in c]
-    if with_reference:
+    if any("reference_ratio_env_over_replay" in case for case in paired["cases"].values()):
         print(
             "\nthe same chunks on a twin env running the numpy reference of the control layer (C kernels "
             "off; its physics checked bit-identical to the recording too), timed in the same rotation"
         )
         head = f"{'case':8s} {'ref tick/s':>11s} {'ref env/replay':>22s} {'C speed-up over ref':>24s}"
-        print(head)
-        print("-" * len(head))
+        _print_head(head)
         for name, case in paired["cases"].items():
             print(
                 f"{name:8s} {case['reference_ticks_per_s']:11.0f} "

@@ -5,6 +5,8 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from hexdoor_env import fastpath
+
 #: Episodes listed one per row in the Markdown report (all are in ``results.json``).
 MAX_EPISODE_ROWS = 200
 
@@ -22,9 +24,6 @@ _PAPER_ROWS: tuple[tuple[str, str, str], ...] = (
     ("robot offset from door centre (m)", "lateral_offset", "not given"),
     ("F/T force noise std (N)", "ft_noise_std", "not given (ATI Mini58)"),
 )
-
-#: How results.md names the ``platform.control_backend`` of a run (runs before it have none).
-_CONTROL_LAYERS = {"c": "; control layer: C kernels", "numpy": "; control layer: numpy reference"}
 
 
 def fmt(value: Any, digits: int = 2) -> str:
@@ -112,8 +111,8 @@ def results_markdown(results: Mapping[str, Any]) -> str:
     platform = results.get("platform") or {}
     versions = platform.get("versions") or {}
     if versions:
-        backend = str(platform.get("control_backend"))
-        layer = _CONTROL_LAYERS.get(backend, "")
+        label = fastpath.BACKEND_LABELS.get(str(platform.get("control_backend")))  # older runs: none
+        layer = f"; control layer: {label}" if label else ""
         lines += [
             "Software: " + ", ".join(f"{name} {version}" for name, version in versions.items()) + layer + ".",
             "",

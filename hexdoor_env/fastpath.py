@@ -25,9 +25,17 @@ from types import ModuleType
 _OFF = ("0", "false", "no", "off")
 
 
+#: How reports name each :func:`backend`.
+BACKEND_LABELS = {"c": "C kernels", "numpy": "numpy reference"}
+
+
+def switched_off() -> bool:
+    """Whether ``HEXDOOR_FASTPATH`` asks for the numpy reference."""
+    return os.environ.get("HEXDOOR_FASTPATH", "1").strip().lower() in _OFF
+
+
 def _load() -> ModuleType | None:
-    setting = os.environ.get("HEXDOOR_FASTPATH", "1").strip().lower()
-    if setting in _OFF:
+    if switched_off():
         return None
     try:
         from hexdoor_env import _fastpath  # type: ignore[attr-defined]

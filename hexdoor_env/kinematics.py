@@ -32,7 +32,7 @@ the same arithmetic to them, with bit-identical results; this code stays the ref
 
 from __future__ import annotations
 
-import dataclasses
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -42,7 +42,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hexdoor_env import fastpath
-
 from hexdoor_env.geometry import DEFAULT_GEOMETRY, NUM_LEGS, RobotGeometry
 
 FloatArray = NDArray[np.float64]
@@ -104,7 +103,21 @@ class _LegData:
     cos_limit: float  # cos(u_joint_limit)
     sin_limit: float  # sin(u_joint_limit)
     k: _Scalars  # the scalars the 1 kHz code combines with arrays
-    packed: FloatArray  # rot, trans, lo, hi and the scalars, for the C kernel (_fastpath.c, LD_*)
+
+    @functools.cached_property
+    def packed(self) -> FloatArray:
+        """``rot``, ``trans``, ``lo``, ``hi`` and the scalars in the layout of ``_fastpath.c`` (``LD_*``)."""
+        k = self.k
+        scalars = (k.s, k.h_u, k.h_s, k.dd, k.minus_2du, k.const, k.cos_limit, k.sin_limit, k.tiny)
+        return np.concatenate(
+            [
+                self.rot.ravel(),
+                self.trans.ravel(),
+                np.broadcast_to(self.lo, (NUM_LEGS, 3)).ravel(),
+                np.broadcast_to(self.hi, (NUM_LEGS, 3)).ravel(),
+                np.array([float(v) for v in scalars]),
+            ]
+        )
 
 
 class _Scalars(NamedTuple):
@@ -156,7 +169,6 @@ def _leg_data(geometry: RobotGeometry) -> _LegData:
         u_limit=limit,
         cos_limit=float(np.cos(limit)),
         sin_limit=float(np.sin(limit)),
-        packed=np.empty(0),
         k=_Scalars(
             *(
                 np.array(value)
@@ -177,27 +189,11 @@ def _leg_data(geometry: RobotGeometry) -> _LegData:
             )
         ),
     )
-    data = dataclasses.replace(data, packed=_pack_leg_data(data))
     if len(_CACHE) > 64:  # many throw-away geometries (tests, sweeps): do not grow without bound
         _CACHE.clear()
     # The entry keeps ``geometry`` alive, so its id cannot be recycled while it is cached.
     _CACHE[id(geometry)] = (geometry, data)
     return data
-
-
-def _pack_leg_data(data: _LegData) -> FloatArray:
-    """The constants of the batched IK in the layout of ``_fastpath.c`` (its ``LD_*`` offsets)."""
-    k = data.k
-    scalars = (k.s, k.h_u, k.h_s, k.dd, k.minus_2du, k.const, k.cos_limit, k.sin_limit, k.tiny)
-    return np.concatenate(
-        [
-            data.rot.ravel(),
-            data.trans.ravel(),
-            np.broadcast_to(data.lo, (NUM_LEGS, 3)).ravel(),
-            np.broadcast_to(data.hi, (NUM_LEGS, 3)).ravel(),
-            np.array([float(v) for v in scalars]),
-        ]
-    )
 
 
 # ---------------------------------------------------------------------------

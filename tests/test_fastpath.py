@@ -30,7 +30,7 @@ from hexdoor_env.geometry import DEFAULT_GEOMETRY
 FloatArray = NDArray[np.float64]
 KERNELS = fastpath.kernels
 needs_kernels = pytest.mark.skipif(
-    os.environ.get("HEXDOOR_FASTPATH", "1").strip().lower() in ("0", "false", "no", "off"),
+    fastpath.switched_off(),
     reason="HEXDOOR_FASTPATH=0 switches the C kernels off on purpose",
 )
 
