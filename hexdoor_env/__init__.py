@@ -28,3 +28,7 @@ if "HexDoor-v0" not in gymnasium.registry:
 from hexdoor_env.phase_envs import register_phase_envs
 
 register_phase_envs()
+
+from hexdoor_env.guarded_envs import register_guarded_envs  # noqa: E402  (after the base id)
+
+register_guarded_envs()

@@ -105,6 +105,16 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
     | 4 | My (yaw, + turns left) | 20 N m | 15 deg/s |
     | 5 | Mz (roll) | 20 N m | 15 deg/s |
 
+    With ``stop_action=True`` the space is ``Box(-1, 1, (7,), float32)``: the six above,
+    then the safe stop.  A 7th component above 0.5 acts as :meth:`declare_blocked` called
+    just before this step: the step simulates nothing and ends the episode with
+    ``termination == "blocked"`` (the same info and reward).  So a policy in a plain
+    Gymnasium or Stable-Baselines3 loop (``evaluate_policy``) can stop at a locked door.
+
+    | index | name | meaning |
+    |---|---|---|
+    | 6 | stop (``stop_action=True`` only) | > 0.5: declare the door blocked (safe stop) |
+
     A finite action outside [-1, 1] is clipped; a NaN, infinite or wrongly shaped
     action raises ``ValueError``.  One step spans ``frame_skip`` control periods of
     1 ms (default 20 ms); the action is held over them.  If the commanded body
@@ -158,8 +168,9 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
     control tick: the paper's "task stops"); ``fall`` (body below 0.30 m or tilted
     over 30 deg); ``sim_unstable`` (a MuJoCo warning, a non-finite state or a loop
     gap over 5 mm); ``blocked`` (the policy declared the door blocked with
-    :meth:`declare_blocked`).  ``info["correct_outcome"]`` is true for success on an
-    openable door and for ``blocked`` on a locked one.  Truncation comes from
+    :meth:`declare_blocked`, or under ``stop_action`` with the action's stop component).
+    ``info["correct_outcome"]`` is true for success on an openable door and for
+    ``blocked`` on a locked one.  Truncation comes from
     ``max_episode_steps`` in ``register()`` (15000 steps = 300 s; the expert needs 130-240 s).
 
     ## Arguments
@@ -177,9 +188,11 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
     | touch_force_rise | 25.0 | N, tool-force rise within a step that stops the body (None: off) |
     | gait_contact_force | 65.0 | N, tool force above which no tripod lifts |
     | geometry | DEFAULT_GEOMETRY | robot dimensions |
+    | stop_action | False | a 7th action component, the safe stop (see Action Space) |
 
     ## Version History
     - v0: first release.
+    - v0, addition: ``stop_action`` (default off, so the 6-D action and every episode are unchanged).
     """
 
     metadata: dict[str, Any] = {"render_modes": ["human", "rgb_array"], "render_fps": 50}  # noqa: RUF012
@@ -205,6 +218,7 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
         camera: str = C.FRONT_CAMERA,
         shadows: bool = True,
         geometry: RobotGeometry = DEFAULT_GEOMETRY,
+        stop_action: bool = False,
     ) -> None:
         EzPickle.__init__(
             self,
@@ -226,6 +240,7 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
             camera=camera,
             shadows=shadows,
             geometry=geometry,
+            stop_action=stop_action,
         )
         if not isinstance(frame_skip, int) or not 1 <= frame_skip <= 1000:
             raise ValueError(f"frame_skip={frame_skip!r} must be an integer in [1, 1000]")
@@ -252,7 +267,8 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
         self.geometry = geometry
         self.controller = BodyController(geometry=geometry, mass_damper=mass_damper, gait=gait)
         self.metadata = {**self.metadata, "render_fps": round(1.0 / (frame_skip * self.controller.dt))}
-        self.action_space = spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)
+        self.stop_action = bool(stop_action)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(7 if self.stop_action else 6,), dtype=np.float32)
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(OBSERVATION_SIZE,), dtype=np.float64)
         self.observation_structure = dict(OBSERVATION_STRUCTURE)
         self._models: dict[tuple[tuple[str, object], ...], mujoco.MjModel] = {}
@@ -308,6 +324,10 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
         """Advance ``frame_skip`` control periods under the virtual wrench ``action``."""
         physics = self._physics()
         act = self._check_action(action)
+        if self.stop_action:
+            if act[6] > 0.5:  # the action's safe stop: as declare_blocked() before this step
+                self._declared_blocked = True
+            act = act[:6]
         if self._declared_blocked:
             return self._finish_blocked()
         fx, fy, fz = self._last_wrench[:3].tolist()
@@ -462,8 +482,14 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
 
     def _check_action(self, action: NDArray[Any]) -> FloatArray:
         arr = np.asarray(action, dtype=np.float64)
-        if arr.shape != (6,):
-            raise ValueError(f"action must have shape (6,), got {arr.shape}")
+        size = 7 if self.stop_action else 6
+        if arr.shape != (size,):
+            hint = ""
+            if arr.shape == (7,):
+                hint = " (a 7th component, the safe stop, needs stop_action=True)"
+            elif arr.shape == (6,):
+                hint = " (stop_action=True: the 6-D wrench and the safe stop as a 7th component)"
+            raise ValueError(f"action must have shape ({size},), got {arr.shape}{hint}")
         values = arr.tolist()
         if not all(map(math.isfinite, values)):
             raise ValueError(f"action must be finite, got {values}")

@@ -447,6 +447,8 @@ class HexDoorLocateHandleEnv(_PhaseEnv):
     ## Action Space
     As ``HexDoor-v0``: ``Box(-1, 1, (6,), float32)``, the virtual body wrench of Eq. (7) in
     the RCS (Fx right, Fy up, Fz back, Mx, My, Mz), scaled by 100 N and 20 N m.
+    With ``stop_action=True``, ``Box(-1, 1, (7,), float32)``: a 7th component above 0.5 is
+    the safe stop (``termination == "blocked"``), as in ``HexDoor-v0``.
 
     ## Observation Space
     As ``HexDoor-v0`` (49 floats, ``observation_structure``): the F/T wrench through the
@@ -509,6 +511,7 @@ class HexDoorLocateHandleEnv(_PhaseEnv):
     | start_yaw_deg | (0.0, 0.0) | deg, range of the start yaw relative to the door normal |
     | success_hold_steps | 5 | steps the turning pose must hold |
     | w_goal, w_contact, w_force, success_bonus | 10, 0.01, 1, 100 | reward weights |
+    | stop_action | False | a 7th action component, the safe stop (as ``HexDoor-v0``) |
     | others | as ``HexDoor-v0`` | scenario_distribution, frame_skip, mass_damper, gait, force_limit, ... |
 
     ## Version History
@@ -544,6 +547,7 @@ class HexDoorLocateHandleEnv(_PhaseEnv):
         camera: str = C.FRONT_CAMERA,
         shadows: bool = True,
         geometry: RobotGeometry = DEFAULT_GEOMETRY,
+        stop_action: bool = False,
     ) -> None:
         base = scenario_distribution or paper_distribution()
         super().__init__(
@@ -563,6 +567,7 @@ class HexDoorLocateHandleEnv(_PhaseEnv):
             camera=camera,
             shadows=shadows,
             geometry=geometry,
+            stop_action=stop_action,
         )
         EzPickle.__init__(
             self,
@@ -589,6 +594,7 @@ class HexDoorLocateHandleEnv(_PhaseEnv):
             camera=camera,
             shadows=shadows,
             geometry=geometry,
+            stop_action=stop_action,
         )
         lo, hi = (float(v) for v in handle_distance)
         if not 0.0 <= lo <= hi:
@@ -746,6 +752,8 @@ class HexDoorLocateDoorEnv(_PhaseEnv):
 
     ## Action Space
     As ``HexDoor-v0``: ``Box(-1, 1, (6,), float32)``, the virtual body wrench of Eq. (7).
+    With ``stop_action=True``, ``Box(-1, 1, (7,), float32)``: a 7th component above 0.5 is
+    the safe stop (``termination == "blocked"``), as in ``HexDoor-v0``.
 
     ## Observation Space
     As ``HexDoor-v0`` (49 floats, ``observation_structure``).  The touch count is not
@@ -787,6 +795,7 @@ class HexDoorLocateDoorEnv(_PhaseEnv):
     | touch_force, touch_release | 6.0, 3.0 | N, pulse threshold and release level (20, 10 x the noise) |
     | touch_confirm_steps, touch_settle_steps | 2, 4 | steps, see :class:`TouchDetector` |
     | w_approach, w_touch, w_estimate, w_force, success_bonus | 10, 1, 10, 1, 100 | reward weights |
+    | stop_action | False | a 7th action component, the safe stop (as ``HexDoor-v0``) |
     | others | as ``HexDoor-v0`` | scenario_distribution, frame_skip, mass_damper, gait, force_limit, ... |
 
     The default ``touch_force`` (6 N; the expert's own pulse threshold is 3.5 N) suits the paper's
@@ -827,6 +836,7 @@ class HexDoorLocateDoorEnv(_PhaseEnv):
         camera: str = C.FRONT_CAMERA,
         shadows: bool = True,
         geometry: RobotGeometry = DEFAULT_GEOMETRY,
+        stop_action: bool = False,
     ) -> None:
         super().__init__(
             scenario_distribution=scenario_distribution,
@@ -845,6 +855,7 @@ class HexDoorLocateDoorEnv(_PhaseEnv):
             camera=camera,
             shadows=shadows,
             geometry=geometry,
+            stop_action=stop_action,
         )
         EzPickle.__init__(
             self,
@@ -874,6 +885,7 @@ class HexDoorLocateDoorEnv(_PhaseEnv):
             camera=camera,
             shadows=shadows,
             geometry=geometry,
+            stop_action=stop_action,
         )
         if n_touches < 3:
             raise ValueError(f"n_touches={n_touches!r} must be >= 3 (a plane needs three points)")

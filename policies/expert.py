@@ -188,6 +188,11 @@ class ExpertPolicy:
     ``predict`` follows Stable-Baselines3's signature and is batched over vectorised
     environments (one internal controller per environment index), so
     ``stable_baselines3.common.evaluation.evaluate_policy(expert, env)`` works.
+
+    With ``stop_action=True`` (for an env made with ``stop_action=True``) ``act`` and
+    ``predict`` return 7-D actions: the six wrench components, then 1.0 once the expert has
+    requested its safe stop (``stop_requested``), else 0.0, so the env ends the episode
+    ``blocked`` without a ``declare_blocked()`` call.  The default is the 6-D action.
     """
 
     def __init__(
@@ -197,8 +202,10 @@ class ExpertPolicy:
         geometry: RobotGeometry = DEFAULT_GEOMETRY,
         mass_damper: MassDamperParams | None = None,
         step_dt: float = 0.02,
+        stop_action: bool = False,
     ) -> None:
         self.params = params or ExpertParams()
+        self.stop_action = bool(stop_action)
         self.geometry = geometry
         self.mass_damper = mass_damper or MassDamperParams()
         _check_speeds(self.params, self.mass_damper.max_speed)
@@ -224,7 +231,7 @@ class ExpertPolicy:
         self._steps_since_landing = 0
 
     def act(self, obs: FloatArray) -> FloatArray:
-        """The action for this observation (shape (6,), in [-1, 1])."""
+        """The action for this observation (shape (6,), in [-1, 1]; (7,) with ``stop_action``)."""
         self._obs = np.asarray(obs, dtype=np.float64)
         self._steps_since_landing = self._steps_since_landing + 1 if self.all_feet_down else 0
         if self._script is None:
@@ -242,6 +249,9 @@ class ExpertPolicy:
             except StopIteration:
                 action = np.zeros(6)
         self.time += self.step_dt
+        if self.stop_action:  # the wrench, then the safe stop
+            stop = 1.0 if self.stop_requested else 0.0
+            return np.append(np.clip(action, -1.0, 1.0), stop).astype(np.float32)
         return np.clip(action, -1.0, 1.0).astype(np.float32)
 
     def warm_start(
@@ -305,10 +315,15 @@ class ExpertPolicy:
         batch = obs[None] if single else obs
         while len(self._batch) < len(batch):
             self._batch.append(
-                ExpertPolicy(self.params, geometry=self.geometry, mass_damper=self.mass_damper)
+                ExpertPolicy(
+                    self.params,
+                    geometry=self.geometry,
+                    mass_damper=self.mass_damper,
+                    stop_action=self.stop_action,
+                )
             )
         starts = np.ones(len(batch), dtype=bool) if episode_start is None else np.asarray(episode_start)
-        actions = np.empty((len(batch), 6), dtype=np.float32)
+        actions = np.empty((len(batch), 7 if self.stop_action else 6), dtype=np.float32)
         for i, ob in enumerate(batch):
             if starts[i] and episode_start is not None:
                 self._batch[i].reset()

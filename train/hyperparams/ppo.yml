@@ -42,3 +42,35 @@ HexDoor-v0:
   <<: *default
   n_timesteps: !!float 1e7
   gamma: 0.998
+
+# Decision-level handle search (hexdoor_env/guarded_envs.py): one step is one guarded move, an
+# episode tens of steps.  Small rollouts (128 moves per update with 2 workers), a discount over
+# moves, an entropy bonus to keep trying both directions.  Training episodes are cut at 90 s of
+# simulated time and 25 moves (the expert needs 40-85 s); evaluation uses the registered 240 s.
+HexDoorLocateHandleGuarded-v0:
+  <<: *default
+  n_timesteps: 12000
+  n_steps: 64
+  batch_size: 64
+  n_epochs: 10
+  gamma: 0.99
+  gae_lambda: 0.95
+  learning_rate: 3.0e-4
+  ent_coef: 0.01
+  max_episode_steps: 25
+  env_kwargs:
+    horizon_steps: 4500
+  policy_kwargs: "dict(net_arch=dict(pi=[128, 128], vf=[128, 128]))"
+
+HexDoorLocateDoorGuarded-v0:
+  <<: *default
+  n_timesteps: 8000
+  n_steps: 64
+  batch_size: 64
+  n_epochs: 10
+  gamma: 0.99
+  gae_lambda: 0.95
+  learning_rate: 3.0e-4
+  ent_coef: 0.01
+  max_episode_steps: 25
+  policy_kwargs: "dict(net_arch=dict(pi=[128, 128], vf=[128, 128]))"
