@@ -4,7 +4,9 @@ Examples::
 
     hexdoor eval --policy expert --suite paper --episodes 100 --seed 0 --workers 2 --out out/eval
     hexdoor eval --policy logs/ppo/HexDoor-v0_1/best_model.zip --suite wide --episodes 50 --out out/ppo
+    hexdoor eval --policy logs/recurrent_ppo/HexDoorLocateHandle-v0_1 --episodes 10 --out out/lstm
     python -m eval.cli eval --policy scripted --episodes 4 --max-steps 300 --out /tmp/ev --video
+    hexdoor demos --policy expert --env HexDoorLocateHandle-v0 --episodes 20 --seed 5000 --out datasets
 """
 
 from __future__ import annotations
@@ -21,6 +23,16 @@ from collections.abc import Sequence
 
 def _default_workers() -> int:
     return max(1, min(os.cpu_count() or 1, 8))
+
+
+def _env_id(value: str) -> str:
+    """``--env``: a registered Gymnasium id that starts with ``HexDoor``."""
+    from eval.harness import check_env_id
+
+    try:
+        return check_env_id(value)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from exc
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -47,10 +59,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ev.add_argument(
         "--env",
-        default="HexDoor-v0",
-        choices=("HexDoor-v0", "HexDoorLocateHandle-v0", "HexDoorLocateDoor-v0"),
-        help="the full task (default) or a phase env; the expert is warm-started in the phase a "
-        "phase env starts in",
+        default=None,
+        type=_env_id,
+        help="any registered env whose id starts with HexDoor: the full task HexDoor-v0, a phase env "
+        "(HexDoorLocateHandle-v0, HexDoorLocateDoor-v0; the expert is warm-started in the phase it "
+        "starts in), ... Default: for a saved model whose run folder has a config.yml, the env it "
+        "records (with its env_kwargs; a different --env is an error), else HexDoor-v0",
     )
     ev.add_argument("--episodes", type=int, default=20, help="number of episodes (default: 20)")
     ev.add_argument("--seed", type=int, default=0, help="seed of the first episode; episode i uses seed+i")
@@ -77,6 +91,11 @@ def build_parser() -> argparse.ArgumentParser:
         "train",
         help="train a policy (forwards its arguments to train.cli)",
         add_help=False,  # main() hands everything after `train` to train.cli unparsed
+    )
+    sub.add_parser(
+        "demos",
+        help="record a policy's episodes as a Minari dataset (forwards its arguments to train.demos)",
+        add_help=False,  # main() hands everything after `demos` to train.demos unparsed
     )
     return parser
 
@@ -154,6 +173,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     args_list = list(sys.argv[1:] if argv is None else argv)
     if args_list and args_list[0] == "train":
         return _train(args_list[1:])
+    if args_list and args_list[0] == "demos":
+        from train.demos import main as demos_main
+
+        return demos_main(args_list[1:])
     args = build_parser().parse_args(args_list)
     if args.command == "eval":
         return _eval(args)

@@ -28,7 +28,10 @@ same directory, then ``os.replace``):
   (what survives an interrupted run).
 
 Policies come from :func:`load_policy`: ``"expert"``, ``"scripted"``, a
-``"module:attribute"`` factory, or a saved Stable-Baselines3 model (``.zip``).
+``"module:attribute"`` factory, or a saved Stable-Baselines3 model (``.zip``; PPO,
+SAC, ..., sb3-contrib's RecurrentPPO).  A saved model's training run folder
+(``config.yml``, train/trainer.py) decides the env it is evaluated on
+(:func:`resolve_env`) and the frame stacking :class:`SB3PolicyAdapter` rebuilds.
 """
 
 from __future__ import annotations
@@ -41,6 +44,7 @@ import multiprocessing
 import os
 import pickle
 import platform
+import re
 import sys
 import tempfile
 import time
@@ -52,6 +56,8 @@ from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
+import yaml
+from gymnasium import spaces
 from numpy.typing import NDArray
 
 import hexdoor_env  # noqa: F401  (registers HexDoor-v0, selects headless rendering)
@@ -118,18 +124,29 @@ class Policy(Protocol):
         """Start a new episode."""
 
     def act(self, obs: NDArray[Any]) -> NDArray[Any]:
-        """One ``(6,)`` action in [-1, 1] for one observation."""
+        """One action of the env's action space for one observation (``HexDoor-v0``: ``(6,)`` in [-1, 1])."""
 
 
-#: SB3 algorithms tried on a saved model, with the policy module that identifies each.
-_SB3_ALGOS: tuple[tuple[str, str], ...] = (
-    ("PPO", "stable_baselines3.common.policies"),
-    ("SAC", "stable_baselines3.sac.policies"),
-    ("TD3", "stable_baselines3.td3.policies"),
-    ("A2C", "stable_baselines3.common.policies"),
-    ("DDPG", "stable_baselines3.td3.policies"),
+#: SB3 algorithms tried on a saved model: the class, the policy module that identifies it, its package.
+_SB3_ALGOS: tuple[tuple[str, str, str], ...] = (
+    ("PPO", "stable_baselines3.common.policies", "stable_baselines3"),
+    ("SAC", "stable_baselines3.sac.policies", "stable_baselines3"),
+    ("TD3", "stable_baselines3.td3.policies", "stable_baselines3"),
+    ("A2C", "stable_baselines3.common.policies", "stable_baselines3"),
+    ("DDPG", "stable_baselines3.td3.policies", "stable_baselines3"),
+    ("DQN", "stable_baselines3.dqn.policies", "stable_baselines3"),
+    ("RecurrentPPO", "sb3_contrib.common.recurrent.policies", "sb3_contrib"),
 )
 _VECNORMALIZE_FILE = "vecnormalize.pkl"
+#: A training run's settings (train/trainer.py), next to its best model or one folder up from these.
+_RUN_CONFIG_FILE = "config.yml"
+_RUN_SUBFOLDERS = ("final", "checkpoints")
+#: A checkpoint and its VecNormalize statistics, as CheckpointCallback names them.
+_CHECKPOINT = re.compile(r"^(?P<prefix>.+)_(?P<steps>\d+)_steps\.zip$")
+#: ``env_kwargs`` of a run's config.yml that the harness sets itself (suite, horizon, rendering).
+_HARNESS_ENV_KWARGS = frozenset(
+    {"scenario_distribution", "max_episode_steps", "render_mode", "width", "height", "shadows"}
+)
 _IN_WORKER = False  # set in worker processes, which run single-threaded torch
 
 
@@ -140,6 +157,29 @@ def _file_mode() -> int:
 
 
 _FILE_MODE = _file_mode()
+
+
+def model_run_config(model_zip: str | os.PathLike[str]) -> tuple[Path | None, dict[str, Any]]:
+    """The ``config.yml`` of the training run a saved model comes from, and its content.
+
+    It is looked for next to the zip and, for the trainer's ``final/`` and ``checkpoints/``
+    sub-folders, one folder up.  ``(None, {})`` when there is none.
+    """
+    folder = Path(model_zip).parent
+    for candidate in (folder, folder.parent) if folder.name in _RUN_SUBFOLDERS else (folder,):
+        path = candidate / _RUN_CONFIG_FILE
+        if path.is_file():
+            loaded = yaml.safe_load(path.read_text(encoding="utf-8"))
+            return path, loaded if isinstance(loaded, dict) else {}
+    return None, {}
+
+
+def _vecnormalize_file(model_zip: Path) -> Path | None:
+    """The VecNormalize statistics saved with a model: a checkpoint's own, else ``vecnormalize.pkl``."""
+    m = _CHECKPOINT.match(model_zip.name)
+    candidates = [model_zip.with_name(f"{m['prefix']}_vecnormalize_{m['steps']}_steps.pkl")] if m else []
+    candidates.append(model_zip.with_name(_VECNORMALIZE_FILE))
+    return next((c for c in candidates if c.is_file()), None)
 
 
 def _sb3_policy_module(path: Path) -> str | None:
@@ -154,37 +194,50 @@ def _sb3_policy_module(path: Path) -> str | None:
 
 
 class SB3PolicyAdapter:
-    """A saved Stable-Baselines3 model behind the expert's interface.
+    """A saved Stable-Baselines3 (or sb3-contrib) model behind the expert's interface.
 
     The algorithm is guessed from the policy class recorded in the zip
-    (``stable_baselines3.sac.policies`` -> SAC, ...) and, failing that, found by
-    trying PPO, SAC, TD3, A2C and DDPG in turn.  A ``vecnormalize.pkl`` in the
-    model's directory is applied to every observation.  The phase is always
-    ``"learned"``; a learned policy never requests a stop.
+    (``stable_baselines3.sac.policies`` -> SAC, ``sb3_contrib.common.recurrent.policies``
+    -> RecurrentPPO, ...) and, failing that, found by trying those of ``_SB3_ALGOS`` in
+    turn.  The phase is always ``"learned"``; a learned policy never requests a stop.
+    Each observation goes through what training put between the env and the model:
+
+    * the VecNormalize statistics saved with the model (``vecnormalize.pkl`` in its
+      folder, or a checkpoint's ``rl_model_vecnormalize_<N>_steps.pkl``);
+    * then, when the run's ``config.yml`` (:func:`model_run_config`) says ``frame_stack: K``,
+      the stack of the last K normalised observations, zeros before the episode's first,
+      built by SB3's own ``StackedObservations`` as ``VecFrameStack`` did in training
+      (train/trainer.py puts it outside VecNormalize).
+
+    A recurrent model (RecurrentPPO) keeps its LSTM state from step to step of an episode;
+    :meth:`reset` clears it, and the first :meth:`act` of an episode passes
+    ``episode_start=True``, as SB3's ``evaluate_policy`` does.
 
     Args:
         path: the ``.zip`` written by ``model.save``.
         device: torch device for inference.
+
+    Raises:
+        FileNotFoundError: no file at ``path``.
+        ValueError: no algorithm loads it, or ``frame_stack`` does not fit its observation space.
     """
 
     def __init__(self, path: str | os.PathLike[str], device: str = "cpu") -> None:
-        import stable_baselines3 as sb3  # heavy (torch): imported only for learned policies
-
         if _IN_WORKER:
-            import torch
+            import torch  # heavy: imported only for learned policies
 
             torch.set_num_threads(1)
         self.path = Path(path)
         if not self.path.is_file():
             raise FileNotFoundError(f"no saved model at {self.path}")
         module = _sb3_policy_module(self.path)
-        names = [name for name, mod in _SB3_ALGOS if mod == module]
-        names += [name for name, _ in _SB3_ALGOS if name not in names]
+        order = sorted(_SB3_ALGOS, key=lambda algo: algo[1] != module)  # the guess first (stable sort)
         errors: list[str] = []
         self.model: Any = None
-        for name in names:
+        for name, _, package in order:
             try:
-                self.model = getattr(sb3, name).load(str(self.path), device=device)
+                algo_cls = getattr(importlib.import_module(package), name)
+                self.model = algo_cls.load(str(self.path), device=device)
             except Exception as exc:  # any load error: try the next algorithm
                 errors.append(f"{name}: {type(exc).__name__}: {exc}")
                 continue
@@ -193,30 +246,98 @@ class SB3PolicyAdapter:
         if self.model is None:
             raise ValueError(f"{self.path} is not a loadable SB3 model:\n  " + "\n  ".join(errors))
         self.vecnormalize: Any = None
-        norm_path = self.path.parent / _VECNORMALIZE_FILE
-        if norm_path.is_file():
+        norm_path = _vecnormalize_file(self.path)
+        if norm_path is not None:
             with norm_path.open("rb") as f:
                 self.vecnormalize = pickle.load(f)  # a file the user points us at
             self.vecnormalize.training = False
             self.vecnormalize.norm_reward = False
+        self.config_path, self.config = model_run_config(self.path)
+        self.frame_stack = int(self.config.get("frame_stack") or 1)
+        self._stacker = self._frame_stacker()
+        #: Whether the model carries a state between steps (an LSTM policy).
+        self.recurrent = hasattr(self.model.policy, "lstm_hidden_state_shape")
         self.phase = "learned"
         self.stop_requested = False
         self.stop_reason: str | None = None
         self.estimates: dict[str, Any] = {}
+        self.state: Any = None
+        self.last_model_obs: NDArray[Any] | None = None
+        self._episode_start = True
+
+    def _frame_stacker(self) -> Any:
+        """SB3's ``StackedObservations`` for one env, or None without frame stacking."""
+        if self.frame_stack <= 1:
+            return None
+        from stable_baselines3.common.vec_env.stacked_observations import StackedObservations
+
+        space = self.model.observation_space
+        k = self.frame_stack
+        if not isinstance(space, spaces.Box) or not space.shape or space.shape[-1] % k:
+            raise ValueError(
+                f"{self.config_path} says frame_stack: {k}, which does not divide the last axis of "
+                f"the model's observation space {space}"
+            )
+        # The stacked bounds are each frame's repeated k times element-wise (np.repeat); only the
+        # frame's shape and dtype matter to the stacking.
+        frame = spaces.Box(low=space.low[..., ::k], high=space.high[..., ::k], dtype=space.dtype)
+        return StackedObservations(1, k, frame, channels_order="last")
 
     def reset(self) -> None:
-        """Start a new episode (the models are feed-forward: nothing to clear)."""
+        """Start a new episode: no LSTM state, no stacked frames."""
+        self.state = None
+        self.last_model_obs = None
+        self._episode_start = True
 
     def _normalize(self, obs: NDArray[Any]) -> NDArray[Any]:
         if self.vecnormalize is None:
             return obs
         return np.asarray(self.vecnormalize.normalize_obs(obs))
 
-    def act(self, obs: NDArray[Any]) -> NDArray[np.float64]:
-        """Deterministic action ``(6,)`` for one observation."""
-        batch = self._normalize(np.asarray(obs, dtype=np.float64)[None, :])
-        action, _ = self.model.predict(batch, deterministic=True)
-        return np.clip(np.asarray(action, dtype=np.float64).reshape(-1, 6)[0], -1.0, 1.0)
+    def _as_batch(self, obs: Any) -> NDArray[Any]:
+        """A batch of observations, float64 where the model observes a Box (as the env gives them)."""
+        if isinstance(self.model.observation_space, spaces.Box):
+            return np.asarray(obs, dtype=np.float64)
+        return np.asarray(obs)
+
+    def model_observation(self, obs: NDArray[Any]) -> NDArray[Any]:
+        """What the model sees for the next observation of the episode (batch of one).
+
+        Normalised, then stacked with the episode's earlier ones: it advances the stack, so
+        call it once per step (:meth:`act` does).
+        """
+        frame = self._normalize(self._as_batch(obs)[None, ...])
+        if self._stacker is None:
+            return frame
+        if self._episode_start:
+            stacked = self._stacker.reset(frame)
+        else:
+            stacked, _ = self._stacker.update(frame, np.zeros(1, dtype=bool), [{}])
+        return np.array(stacked)  # a copy: the stacker keeps writing into its buffer
+
+    def act(self, obs: NDArray[Any]) -> NDArray[Any]:
+        """Deterministic action for one observation, in the shape of the model's action space.
+
+        A Box action has the space's dtype and is clipped to the space's bounds; a Discrete,
+        MultiDiscrete or MultiBinary one is an int64 array (0-d for Discrete), as the model's
+        VecEnv passed it to the env in training.
+        """
+        model_obs = self.model_observation(obs)
+        self.last_model_obs = model_obs
+        episode_start = np.array([self._episode_start])
+        action, self.state = self.model.predict(
+            model_obs, state=self.state, episode_start=episode_start, deterministic=True
+        )
+        self._episode_start = False
+        return self._env_action(action)
+
+    def _env_action(self, action: Any) -> NDArray[Any]:
+        space = self.model.action_space
+        if isinstance(space, spaces.Box):
+            return np.clip(np.asarray(action).reshape(space.shape), space.low, space.high).astype(space.dtype)
+        if isinstance(space, spaces.Discrete | spaces.MultiDiscrete | spaces.MultiBinary):
+            return np.asarray(action).astype(np.int64).reshape(space.shape)
+        return np.asarray(action).reshape(space.shape)
 
     def predict(
         self,
@@ -225,9 +346,42 @@ class SB3PolicyAdapter:
         episode_start: NDArray[Any] | None = None,
         deterministic: bool = True,
     ) -> tuple[NDArray[Any], Any]:
-        """SB3-style batched prediction (observations normalised like in training)."""
-        obs = self._normalize(np.asarray(observation, dtype=np.float64))
+        """SB3-style batched prediction (observations normalised like in training).
+
+        The caller keeps a recurrent model's ``state`` and ``episode_start``.  Not for
+        frame-stacked models, whose stack needs the episode's history: use :meth:`act`.
+        """
+        if self._stacker is not None:
+            raise ValueError(f"{self.path} stacks {self.frame_stack} frames: use act(), which keeps them")
+        obs = self._normalize(self._as_batch(observation))
         return self.model.predict(obs, state=state, episode_start=episode_start, deterministic=deterministic)
+
+
+def _model_path(spec: str) -> Path | None:
+    """The saved model's ``.zip`` a spec names (a zip, or a folder holding one); None: not a model spec.
+
+    Raises:
+        ValueError: a directory without a model.
+        FileNotFoundError: a ``.zip`` path that does not exist.
+    """
+    path = Path(spec)
+    if spec in ("expert", "scripted") or not (spec.endswith(".zip") or path.exists()):
+        return None
+    if path.is_dir():
+        candidates = [path / "best_model.zip", path / "model.zip", *sorted(path.glob("*.zip"))]
+        found = next((c for c in candidates if c.is_file()), None)
+        if found is None:
+            raise ValueError(f"no SB3 model (.zip) in the directory {path}")
+        path = found
+    if not path.is_file():
+        raise FileNotFoundError(f"no saved model at {path}")
+    return path
+
+
+def policy_run_config(spec: str) -> tuple[Path | None, dict[str, Any]]:
+    """The run ``config.yml`` of a saved-model spec (:func:`model_run_config`); else ``(None, {})``."""
+    path = _model_path(spec)
+    return model_run_config(path) if path is not None else (None, {})
 
 
 def resolve_policy(spec: str) -> Callable[[], Policy]:
@@ -253,17 +407,19 @@ def resolve_policy(spec: str) -> Callable[[], Policy]:
         from policies.scripted import ScriptedPolicy
 
         return lambda: _checked(ScriptedPolicy(), spec)
-    path = Path(spec)
-    if spec.endswith(".zip") or path.exists():
-        if path.is_dir():
-            candidates = [path / "best_model.zip", path / "model.zip", *sorted(path.glob("*.zip"))]
-            found = next((c for c in candidates if c.is_file()), None)
-            if found is None:
-                raise ValueError(f"no SB3 model (.zip) in the directory {path}")
-            path = found
-        if not path.is_file():
-            raise FileNotFoundError(f"no saved model at {path}")
-        return lambda: _checked(SB3PolicyAdapter(path), spec)
+    found = _model_path(spec)
+    if found is not None:
+        model_zip: Path = found
+        residual = model_run_config(model_zip)[1].get("residual") or {}
+        if isinstance(residual, Mapping) and residual.get("enabled"):
+            # A `--residual` run's model corrects the expert: train.residual.ResidualPolicy runs it.
+            def residual_policy() -> Policy:
+                from train.residual import ResidualPolicy
+
+                return _checked(ResidualPolicy(model_zip), spec)
+
+            return residual_policy
+        return lambda: _checked(SB3PolicyAdapter(model_zip), spec)
     if ":" in spec:
         module_name, _, attr = spec.partition(":")
         factory = getattr(importlib.import_module(module_name), attr, None)
@@ -275,6 +431,57 @@ def resolve_policy(spec: str) -> Callable[[], Policy]:
     )
 
 
+def hexdoor_env_ids() -> list[str]:
+    """The registered Gymnasium ids that start with ``HexDoor`` (:mod:`hexdoor_env` registers them)."""
+    import gymnasium as gym
+
+    return sorted(env_id for env_id in gym.registry if env_id.startswith("HexDoor"))
+
+
+def check_env_id(env_id: str) -> str:
+    """``env_id`` itself if it is a registered HexDoor env.
+
+    Raises:
+        ValueError: any other id (the message lists the registered HexDoor ids).
+    """
+    known = hexdoor_env_ids()
+    if env_id not in known:
+        raise ValueError(f"unknown env {env_id!r}; the registered HexDoor envs: {', '.join(known)}")
+    return env_id
+
+
+def resolve_env(
+    policy_spec: str, env_id: str | None = None, env_kwargs: Mapping[str, Any] | None = None
+) -> tuple[str, dict[str, Any]]:
+    """The env a policy is evaluated on, and its keyword arguments.
+
+    A saved model whose training run's ``config.yml`` records ``env_id`` is evaluated on
+    that env, with the run's ``env_kwargs`` (less those the harness sets itself: the
+    suite's ``scenario_distribution``, ``max_episode_steps``, rendering) under
+    ``env_kwargs``.  ``env_id=None`` takes the recorded env, else :data:`DEFAULT_ENV_ID`.
+
+    Raises:
+        ValueError: ``env_id`` differs from the recorded env (the message names both), or is
+            not a registered HexDoor env.
+    """
+    config_path, config = policy_run_config(policy_spec)
+    recorded = config.get("env_id")
+    if env_id is None:
+        env_id = str(recorded) if recorded else DEFAULT_ENV_ID
+    elif recorded and env_id != recorded:
+        raise ValueError(
+            f"env {env_id!r} (--env) differs from {recorded!r}, the env the model {policy_spec} was "
+            f"trained on ({config_path}); leave --env out to evaluate it on {recorded!r}"
+        )
+    check_env_id(env_id)
+    kwargs: dict[str, Any] = {}
+    if recorded:
+        saved = config.get("env_kwargs") or {}
+        kwargs.update({k: v for k, v in dict(saved).items() if k not in _HARNESS_ENV_KWARGS})
+    kwargs.update(env_kwargs or {})
+    return env_id, kwargs
+
+
 def load_policy(spec: str) -> Policy:
     """A fresh policy from a spec.
 
@@ -282,7 +489,8 @@ def load_policy(spec: str) -> Policy:
         spec: ``"expert"`` (:class:`policies.expert.ExpertPolicy`), ``"scripted"``
             (:class:`policies.scripted.ScriptedPolicy`), a path to a saved SB3
             model (``.zip``, or a directory holding ``best_model.zip`` or
-            ``model.zip``) wrapped in :class:`SB3PolicyAdapter`, or
+            ``model.zip``) wrapped in :class:`SB3PolicyAdapter` (a ``--residual``
+            run's, per its ``config.yml``: in :class:`train.residual.ResidualPolicy`), or
             ``"package.module:attribute"`` where the attribute is a class or a
             zero-argument factory returning a policy.
 
@@ -816,7 +1024,7 @@ def evaluate(
     max_steps: int | None = 15000,
     env_kwargs: Mapping[str, Any] | None = None,
     figures: bool = True,
-    env_id: str = DEFAULT_ENV_ID,
+    env_id: str | None = None,
 ) -> dict[str, Any]:
     """Evaluate a policy on ``episodes`` episodes of a suite and write the results into ``out_dir``.
 
@@ -837,9 +1045,11 @@ def evaluate(
         video: film the first episode.
         progress: show a tqdm progress bar.
         max_steps: ``max_episode_steps`` of each episode (``None``: as registered).
-        env_kwargs: further ``HexDoorEnv`` keyword arguments (picklable for workers).
+        env_kwargs: further ``HexDoorEnv`` keyword arguments (picklable for workers), over a
+            saved model's recorded ones (:func:`resolve_env`).
         figures: write the PNG figures.
-        env_id: the env to run (see :func:`run_episode`).
+        env_id: the env to run (see :func:`run_episode`); ``None``: the env a saved model's
+            ``config.yml`` records, else :data:`DEFAULT_ENV_ID` (:func:`resolve_env`).
 
     Returns:
         The content of ``results.json``: ``episodes``, ``suite``, ``policy``, ``seed``,
@@ -854,7 +1064,8 @@ def evaluate(
         ``suite_setting``, ``files`` and ``records`` (one per episode, no trace).
 
     Raises:
-        ValueError: bad counts, an unknown suite or policy spec (before any episode runs).
+        ValueError: bad counts, an unknown suite, policy spec or env, or an env other than
+            the one the saved model was trained on (before any episode runs).
         ImportError: the policy's module cannot be imported.
         FileNotFoundError: a saved model that does not exist.
     """
@@ -869,10 +1080,11 @@ def evaluate(
     if suite not in SUITES:
         raise ValueError(f"unknown suite {suite!r}; known: {sorted(SUITES)}")
     resolve_policy(policy_spec)  # a bad spec fails here, not once per episode
+    env_id, env_kwargs = resolve_env(policy_spec, env_id, env_kwargs)
     if max_steps is None:
         import gymnasium as gym
 
-        max_steps = gym.spec(env_id).max_episode_steps  # an unknown id fails here too
+        max_steps = gym.spec(env_id).max_episode_steps
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     video_name = f"episode_{seed}.mp4"

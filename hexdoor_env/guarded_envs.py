@@ -41,10 +41,12 @@ __all__ = [
     "DIRECTIONS",
     "DIRECTION_NAMES",
     "DISTANCES",
+    "EASY_HANDLE_DISTANCE",
     "GUARDED_LOCATE_DOOR_ID",
     "GUARDED_LOCATE_HANDLE_ID",
     "MOVE_OUTCOMES",
     "SPEEDS",
+    "TOUCH_DIRECTIONS",
     "GuardedMove",
     "GuardedMoveEnv",
     "MoveResult",
@@ -67,12 +69,19 @@ DIRECTIONS = np.array(
 #: m, the discrete action's distances: a ladder from the gap back-off (1-2 cm) to a sweep across
 #: a wide door (1.6 m), each about twice the one before.
 DISTANCES = (0.01, 0.02, 0.05, 0.1, 0.2, 0.4, 0.8, 1.6)
-#: m/s, the discrete action's speeds: the expert's ``touch_speed`` (a move that may meet the door
-#: face) and its ``search_speed`` (a sideways sweep in the gap).
+#: m/s, the discrete action's speeds: the expert's ``touch_speed`` for the moves that press into
+#: what they meet (forward onto the door, down onto the lever: 30-40 N at the pulse, against
+#: 70-126 N at 0.08 m/s) and its ``search_speed`` for the others (sweeps along the door, moves
+#: away from it).
 SPEEDS = (0.03, 0.08)
+#: Directions of the discrete action that move at the touch speed (the others at the search speed).
+TOUCH_DIRECTIONS = ("down", "forward")
 #: How a move ended: at its distance, on a force pulse, without progress (the workspace edge or
 #: a push that does not move), or because the inner episode ended.
 MOVE_OUTCOMES = ("arrived", "pulse", "stalled", "episode_end")
+
+#: m, handle distance from the tool of an easy start (:meth:`GuardedMoveEnv.set_easy_start_prob`).
+EASY_HANDLE_DISTANCE = (0.2, 0.6)
 
 _MIN_DISTANCE = 0.005  # m, shortest move of the continuous action
 _MIN_SPEED, _MAX_SPEED = 0.02, 0.10  # m/s, speeds of the continuous action (0.10: a full-scale action)
@@ -84,6 +93,9 @@ _CONFIRM_STEPS = 60  # most steps a weak pulse felt mid-swing is held for (the e
 _STRONG_FACTOR = 2.5  # a single step above this multiple of the threshold counts at once
 _STALL_STEPS = 50  # steps (1 s) ...
 _STALL_PROGRESS = 0.003  # m ... with less progress than this along the move: stalled
+_RELEASE_SPEED = 0.01  # m/s, backing off after a pulse until the contact is light
+_RELEASE_MAX = 0.01  # m, farthest back-off of the release
+_RELEASE_STEPS = 75  # most steps (1.5 s) of the release
 _MOVE_TIME_MARGIN = 5.0  # s, a move ends stalled after distance / speed + this
 
 
@@ -118,11 +130,13 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
     until one of:
 
     - ``arrived``: the body is within 4 mm of the end point;
-    - ``pulse``: the force against the motion exceeds the touch threshold (the expert's rule:
+    - ``pulse``: the force against the motion rises above its value at the move's start by
+      more than the touch threshold (the expert's rule:
       one step with all feet settled, two steps otherwise and then held still until the feet
       have settled to confirm, or at once above 2.5 times the threshold), or the contact force
       grows by more than ``guard_force`` over its value at the move's start, in any direction;
-      the body then holds where the pulse was felt;
+      the body then backs off at 1 cm/s until that force is below half the threshold (at most
+      1 cm: the tool stays at the contact, lightly) and holds there;
     - ``stalled``: less than 3 mm of progress in 1 s, or ``distance / speed + 5 s`` elapsed;
     - ``episode_end``: the inner episode ended (success, ``force_limit``, ...) or its horizon
       of simulated time ran out.
@@ -135,9 +149,11 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
     every move that ends on a pulse is also a touch event of the inner detector.
 
     ## Action Space
-    ``action_mode="discrete"`` (default): ``MultiDiscrete([6, 8, 2])``: the direction
-    (``DIRECTION_NAMES``: right, left, up, down, forward, back), the distance (``DISTANCES``:
-    0.01-1.6 m) and the speed (``SPEEDS``: 0.03 or 0.08 m/s).
+    ``action_mode="discrete"`` (default): ``MultiDiscrete([6, 8])``: the direction
+    (``DIRECTION_NAMES``: right, left, up, down, forward, back) and the distance (``DISTANCES``:
+    0.01-1.6 m).  The speed follows the direction, as in the expert's searches: forward and down,
+    the moves that press into what they meet, at its touch speed (0.03 m/s), the others at its
+    search speed (0.08 m/s).
 
     ``action_mode="continuous"``: ``Box(-1, 1, (5,))``: a direction (components 0-2, normalised;
     a zero vector holds still for ``settle_steps``), the distance (component 3, log-scale from
@@ -217,6 +233,8 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
     _last_info: dict[str, Any]
     _sums: dict[str, float]
     _decisions: int
+    _easy_start: bool = False
+    _touches_at_move_start: int = 0
 
     def __init__(
         self,
@@ -282,11 +300,10 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
         self.w_time = float(w_time)
         self.horizon_steps = horizon
         self.expert_start_phase = self.inner.expert_start_phase
+        self.easy_start_prob = 0.0
         self._max_speed = float(self.inner.controller.body.params.max_speed)
         if action_mode == "discrete":
-            self.action_space: spaces.Space[Any] = spaces.MultiDiscrete(
-                [len(DIRECTIONS), len(DISTANCES), len(SPEEDS)]
-            )
+            self.action_space: spaces.Space[Any] = spaces.MultiDiscrete([len(DIRECTIONS), len(DISTANCES)])
         else:
             self.action_space = spaces.Box(-1.0, 1.0, shape=(5,), dtype=np.float32)
         self.observation_structure = {
@@ -310,16 +327,45 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
     ) -> tuple[FloatArray, dict[str, Any]]:
         """Reset the inner env (same seed, same scenario) and tare the sensor; see the class docstring."""
         super().reset(seed=seed)
-        obs, info = self.inner.reset(seed=seed, options=options)
+        obs, info = self._inner_reset(seed, options)
+        easy = self._easy_start
         self._clear_episode()
+        self._easy_start = easy
         self._obs = obs
         self._sim_time0 = float(info["sim_time"])
         self._rot0 = observed_rotation(obs)
         self._track_tip()
         obs, info = self._tare(obs, info)
         self._last_info = info
+        if self._easy_start:
+            self._easy_approach()
+            info = self._last_info
+            self._inner_steps = 0  # the horizon counts from the first decision
         info = self._decision_info(info, MoveResult("arrived", 0.0, 0, np.zeros(3), self._tip()), 0.0)
+        if self._done:  # an easy start's approach ended the episode (a fall, ...): the task's own start
+            prob, self.easy_start_prob = self.easy_start_prob, 0.0
+            try:
+                return self.reset(seed=seed, options=options)
+            finally:
+                self.easy_start_prob = prob
         return self._observation(), info
+
+    def set_easy_start_prob(self, prob: float) -> None:
+        """Start a share ``prob`` of the next episodes in an easy state (a training curriculum).
+
+        ``locate_handle`` only.  An easy start puts the handle ``EASY_HANDLE_DISTANCE`` away
+        (0.2-0.6 m) and, before the first decision, runs two moves for the policy: forward until
+        the door is touched, then 2 cm back into the door-lever gap (they are in the observation's
+        move and contact history and in the episode's time).  One sweep the right way and one drop
+        then take the turning pose.  It changes the start state only, never the physics, the
+        rewards or success; ``info["easy_start"]`` says which start an episode had.  Evaluation
+        uses 0 (the default): the task's own start.
+        """
+        if self.task != "locate_handle":
+            raise ValueError(f"easy starts exist for task 'locate_handle' only, not {self.task!r}")
+        if not (math.isfinite(prob) and 0.0 <= prob <= 1.0):
+            raise ValueError(f"easy start probability {prob!r} must be in [0, 1]")
+        self.easy_start_prob = float(prob)
 
     def step(self, action: Any) -> tuple[FloatArray, float, bool, bool, dict[str, Any]]:
         """Run one guarded move (see the class docstring)."""
@@ -350,9 +396,10 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
             if not np.array_equal(idx, arr) or np.any(idx < 0) or np.any(idx >= nvec):
                 raise ValueError(
                     f"action {arr.tolist()} must be integers with 0 <= a[i] < {nvec.tolist()} "
-                    "(direction, distance, speed)"
+                    "(direction, distance)"
                 )
-            return GuardedMove(DIRECTIONS[idx[0]].copy(), DISTANCES[idx[1]], SPEEDS[idx[2]])
+            speed = SPEEDS[0] if DIRECTION_NAMES[idx[0]] in TOUCH_DIRECTIONS else SPEEDS[1]
+            return GuardedMove(DIRECTIONS[idx[0]].copy(), DISTANCES[idx[1]], speed)
         arr = arr.astype(np.float64)
         if arr.shape != (5,):
             raise ValueError(f"action shape {arr.shape} does not match the action space's (5,)")
@@ -385,6 +432,32 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
     def declare_blocked(self) -> None:
         """The policy's safe stop: the next move ends the episode ``blocked``."""
         self.inner.declare_blocked()
+
+    def _inner_reset(
+        self, seed: int | None, options: Mapping[str, Any] | None
+    ) -> tuple[FloatArray, dict[str, Any]]:
+        """The inner reset; the handle nearer (``EASY_HANDLE_DISTANCE``) for an easy start."""
+        draw = float(self.np_random.random())  # drawn every episode: common random numbers
+        self._easy_start = self.task == "locate_handle" and draw < self.easy_start_prob
+        if not self._easy_start:
+            return self.inner.reset(seed=seed, options=options)
+        inner = self.inner
+        assert isinstance(inner, HexDoorLocateHandleEnv)
+        saved = inner.handle_distance
+        inner.handle_distance = EASY_HANDLE_DISTANCE
+        try:
+            return inner.reset(seed=seed, options=options)
+        finally:
+            inner.handle_distance = saved
+
+    def _easy_approach(self) -> None:
+        """An easy start's two moves before the first decision: touch the door, back 2 cm into the gap."""
+        forward = GuardedMove(DIRECTIONS[4].copy(), 0.2, SPEEDS[0])
+        back = GuardedMove(DIRECTIONS[5].copy(), 0.02, SPEEDS[1])
+        for move in (forward, back):
+            if self._done:
+                return
+            self._run(move)
 
     # ------------------------------------------------------------------
     # The move
@@ -433,12 +506,17 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
         budget = round((move.distance / move.speed + _MOVE_TIME_MARGIN) / self._step_dt)
         pulses = 0
         self._inner_touch_event = False
+        self._touches_at_move_start = self._touch_count()
         history: list[float] = []
         steps = 0
-        start_magnitude = float(np.linalg.norm(self._force()))
+        start_force = self._force()
+        start_magnitude = float(np.linalg.norm(start_force))
+        # A pulse is a rise of the force against the motion: a move that starts pressed against
+        # a contact (a drop beside the neck the sweep met) does not end on that contact's friction.
+        against_at_start = max(0.0, -float(start_force @ d_rcs))
         while not self._ended():
             force = self._force()
-            against = -float(force @ d_rcs)
+            against = -float(force @ d_rcs) - against_at_start
             # A contact force this much stronger than at the start ends the move, whatever its
             # direction (the force of a contact the move backs away from does not).
             strong = float(np.linalg.norm(force)) - start_magnitude > self.guard_force
@@ -450,7 +528,7 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
                 or (pulses >= 1 and self._steps_since_landing >= _SETTLED_STEPS)
                 or against > _STRONG_FACTOR * threshold
             ):
-                return self._pulse_result(start, move, steps, force)
+                return self._pulse_result(start, move, steps, force, d_rcs, against_at_start)
             if pulses >= 2:
                 # A weak pulse with a tripod in the air or just down: hold still until the feet have
                 # settled, and believe it only if it is still there (a swing's jolt is gone by then).
@@ -461,8 +539,8 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
                     self._inner_step(self._servo(hit, move.speed))
                     steps += 1
                 force = self._force()
-                if -float(force @ d_rcs) > threshold or self._ended():
-                    return self._pulse_result(start, move, steps, force)
+                if -float(force @ d_rcs) - against_at_start > threshold or self._ended():
+                    return self._pulse_result(start, move, steps, force, d_rcs, against_at_start)
                 pulses = 0
             position = self._position()
             if float(np.linalg.norm(end - position)) < _ARRIVE_TOLERANCE:
@@ -479,11 +557,39 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
         return self._plain_result("episode_end", start, move, steps)
 
     def _pulse_result(
-        self, start: FloatArray, move: GuardedMove, steps: int, force: FloatArray
+        self,
+        start: FloatArray,
+        move: GuardedMove,
+        steps: int,
+        force: FloatArray,
+        d_rcs: FloatArray,
+        against_at_start: float,
     ) -> MoveResult:
         tip = self._tip()
-        self._hold_target = self._position()
         travelled = float((self._position() - start) @ move.direction)
+        # Release: a rigid contact held where the pulse was felt presses with 20-35 N (a sweep at
+        # 0.08 m/s against the neck), and its friction would end the next move along it at once.
+        # Back off slowly until the force against the move is below half the threshold (the
+        # tool still at the contact), at most _RELEASE_MAX.
+        hit = self._position()
+        if self.task == "locate_door":
+            # The touch must also be an event of the inner env's detector (its plane estimate):
+            # hold the contact until it has counted it (it waits for the feet to settle).
+            for _ in range(_CONFIRM_STEPS):
+                if self._ended() or self._touch_count() > self._touches_at_move_start:
+                    break
+                self._inner_step(self._servo(hit, move.speed))
+        below = 0
+        for _ in range(_RELEASE_STEPS):
+            if self._ended():
+                break
+            against = -float(self._force() @ d_rcs) - against_at_start
+            below = below + 1 if against < 0.5 * self._threshold else 0
+            backed = float((hit - self._position()) @ move.direction)
+            if below >= 2 or backed >= _RELEASE_MAX:
+                break
+            self._inner_step(self._action(-_RELEASE_SPEED * move.direction))
+        self._hold_target = self._position()
         return MoveResult("pulse", travelled, steps, force.copy(), tip)
 
     def _plain_result(self, outcome: str, start: FloatArray, move: GuardedMove, steps: int) -> MoveResult:
@@ -661,6 +767,7 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
             contact_events=len(self._contacts),
             decisions=self._decisions,
             touch_threshold=float(self._threshold),
+            easy_start=bool(self._easy_start),
         )
         for name in self._reward_names:
             out.setdefault(name, 0.0)

@@ -2,7 +2,7 @@
 
 :class:`GuardedSearchPolicy` drives ``HexDoorLocateHandleGuarded-v0`` and
 ``HexDoorLocateDoorGuarded-v0`` (:mod:`hexdoor_env.guarded_envs`) with their discrete action
-(direction, distance, speed).  It reads only the decision-level observation (the last move's
+(direction, distance).  It reads only the decision-level observation (the last move's
 outcome, the contact history, the tool tip), as a learned policy would, and shows what the
 interface allows a hand-written search to do:
 
@@ -24,22 +24,18 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hexdoor_env.door_env import OBSERVATION_SIZE
-from hexdoor_env.guarded_envs import DIRECTION_NAMES, DISTANCES, MOVE_OUTCOMES, SPEEDS
+from hexdoor_env.guarded_envs import DIRECTION_NAMES, DISTANCES, MOVE_OUTCOMES
 
 __all__ = ["GuardedSearchPolicy"]
 
-_SLOW, _FAST = SPEEDS.index(0.03), SPEEDS.index(0.08)
 # Offsets into the decision-level observation (GuardedMoveEnv.observation_structure).
 _TIP = OBSERVATION_SIZE
 _LAST = _TIP + 3
 _OUTCOME = _LAST + 5
 
 
-def _move(direction: str, distance: float, slow: bool = True) -> NDArray[np.int64]:
-    return np.array(
-        [DIRECTION_NAMES.index(direction), DISTANCES.index(distance), _SLOW if slow else _FAST],
-        dtype=np.int64,
-    )
+def _move(direction: str, distance: float) -> NDArray[np.int64]:
+    return np.array([DIRECTION_NAMES.index(direction), DISTANCES.index(distance)], dtype=np.int64)
 
 
 class GuardedSearchPolicy:
@@ -130,7 +126,7 @@ class GuardedSearchPolicy:
             reach = (tip_x - self._start_x) * self._side
         remaining = self.search_range - reach
         distance = next((d for d in DISTANCES if d >= remaining), DISTANCES[-1])
-        return _move("right" if self._side > 0 else "left", distance, slow=False)
+        return _move("right" if self._side > 0 else "left", distance)
 
     # -- the door search --------------------------------------------------------------
     def _door(self, outcome: str | None) -> NDArray[np.int64]:

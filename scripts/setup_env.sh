@@ -5,7 +5,7 @@
 #      apt is skipped entirely when they are all installed already.
 #   2. A virtualenv in .venv (created with `python3 -m venv` if missing).
 #   3. pip upgraded, torch==2.13.0 first (the CPU wheel on this machine's disk),
-#      then `pip install -c constraints.txt -e '.[dev]'` (constraints.txt pins the versions the
+#      then `pip install -c constraints.txt -e '.[dev,learn]'` (constraints.txt pins the versions the
 #      published numbers were measured with), which also compiles the C kernels (setup.py).
 #   4. A check that the C kernels import (rebuilt if their module went missing).
 #
@@ -13,7 +13,8 @@
 # constraints.txt and this script) makes a second run a no-op for step 3. Environment knobs:
 #   PYTHON=python3          interpreter used to create the venv
 #   VENV=.venv              virtualenv location (relative to the repo root)
-#   HEXDOOR_EXTRAS=dev      extras for the editable install (e.g. "dev,train")
+#   HEXDOOR_EXTRAS=dev,learn  extras for the editable install (e.g. "dev,learn,train"; learn: minari,
+#                           h5py, jax and sb3-contrib for datasets, BC and RecurrentPPO)
 #   HEXDOOR_SKIP_APT=1      do not touch Debian packages
 set -euo pipefail
 SECONDS=0
@@ -23,7 +24,7 @@ REPO_ROOT="$(pwd)"
 
 PYTHON="${PYTHON:-python3}"
 VENV="${VENV:-.venv}"
-EXTRAS="${HEXDOOR_EXTRAS:-dev}"
+EXTRAS="${HEXDOOR_EXTRAS:-dev,learn}"
 TORCH_SPEC="torch==2.13.0"
 # gcc and libc6-dev build the optional C kernels of the control layer (hexdoor_env/_fastpath.c).
 APT_PACKAGES=(libosmesa6 libegl1 libgl1 libglx-mesa0 libegl-mesa0 libgl1-mesa-dri ffmpeg gcc libc6-dev)
@@ -117,6 +118,9 @@ print(f"[setup_env]   torch {torch.__version__}, mujoco {mujoco.__version__}, "
 if not torch.__version__.startswith("2.13.0"):
     raise SystemExit(f"unexpected torch {torch.__version__}")
 PY
+    if [[ ",$EXTRAS," == *",learn,"* ]]; then
+        "$VPY" -c 'import h5py, jax, minari, sb3_contrib; print(f"[setup_env]   minari {minari.__version__}, h5py {h5py.__version__}, jax {jax.__version__}, sb3-contrib {sb3_contrib.__version__}")'
+    fi
     rm -f "$VENV"/.installed-*
     : > "$STAMP"
     log "wrote stamp $STAMP"

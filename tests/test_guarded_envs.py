@@ -16,19 +16,16 @@ from hexdoor_env.guarded_envs import (
     DISTANCES,
     GUARDED_LOCATE_DOOR_ID,
     GUARDED_LOCATE_HANDLE_ID,
-    SPEEDS,
 )
 from policies.guarded_search import GuardedSearchPolicy
 
-FORWARD, BACK = DIRECTION_NAMES.index("forward"), DIRECTION_NAMES.index("back")
-SLOW = SPEEDS.index(0.03)
 # Seeds of the paper suite: 7001 puts the handle 0.21 m to the right, 6000 a -17 deg door 0.28 m away.
 NEAR_HANDLE_SEED = 7001
 DOOR_SEED = 6000
 
 
-def _action(direction: str, distance: float, speed: float = 0.03) -> np.ndarray:
-    return np.array([DIRECTION_NAMES.index(direction), DISTANCES.index(distance), SPEEDS.index(speed)])
+def _action(direction: str, distance: float) -> np.ndarray:
+    return np.array([DIRECTION_NAMES.index(direction), DISTANCES.index(distance)])
 
 
 @pytest.mark.parametrize("env_id", [GUARDED_LOCATE_HANDLE_ID, GUARDED_LOCATE_DOOR_ID])
@@ -43,7 +40,7 @@ def test_check_env(env_id: str, mode: str) -> None:
 
 
 def test_same_seed_and_moves_give_the_same_episode() -> None:
-    moves = [_action("forward", 0.2), _action("back", 0.02), _action("right", 0.1, 0.08)]
+    moves = [_action("forward", 0.2), _action("back", 0.02), _action("right", 0.1)]
 
     def roll() -> list[tuple[np.ndarray, float, str, float]]:
         env = gym.make(GUARDED_LOCATE_HANDLE_ID)
@@ -135,10 +132,10 @@ def test_bad_moves_are_rejected_with_the_value_and_the_range() -> None:
         base.guarded_move([0.0, 0.0, 0.0], 0.1)
     with pytest.raises(ValueError, match=r"speed=0\.5 m/s"):
         base.guarded_move([1.0, 0.0, 0.0], 0.1, 0.5)
-    with pytest.raises(ValueError, match=r"0 <= a\[i\] < \[6, 8, 2\]"):
-        env.step(np.array([6, 0, 0]))
+    with pytest.raises(ValueError, match=r"0 <= a\[i\] < \[6, 8\]"):
+        env.step(np.array([6, 0]))
     with pytest.raises(ValueError, match="shape"):
-        env.step(np.array([0, 0]))
+        env.step(np.array([0, 0, 0]))
     env.close()
     cont = gym.make(GUARDED_LOCATE_HANDLE_ID, action_mode="continuous", horizon_steps=100)
     cont.reset(seed=0)
@@ -154,3 +151,76 @@ def test_bad_constructor_arguments_name_the_value() -> None:
         gym.make(GUARDED_LOCATE_HANDLE_ID, action_mode="grid")
     with pytest.raises(ValueError, match=r"max_distance=5\.0"):
         gym.make(GUARDED_LOCATE_HANDLE_ID, max_distance=5.0)
+
+
+def test_an_easy_start_is_in_the_gap_and_a_sweep_and_a_drop_take_the_pose() -> None:
+    env = gym.make(GUARDED_LOCATE_HANDLE_ID)
+    base = env.unwrapped
+    assert base.easy_start_prob == 0.0
+    base.set_easy_start_prob(1.0)
+    obs, info = env.reset(seed=1)
+    assert info["easy_start"]
+    assert 0.2 <= abs(info["handle_offset"]) <= 0.6 + 0.05  # EASY_HANDLE_DISTANCE, tool to axis
+    assert info["contact_events"] == 1  # the door, touched before the first decision
+    # The sweep ends on the neck; the release leaves the tool lightly at it, so a drop straight
+    # down (no back-off) slides past the neck onto the lever.
+    side = "right" if info["handle_offset"] < 0.0 else "left"
+    obs, _, terminated, _, info = env.step(_action(side, 0.8))
+    assert info["move_outcome"] == "pulse" and not terminated
+    obs, _, terminated, _, info = env.step(_action("down", 0.1))
+    assert terminated and info["termination"] == "success"
+    base.set_easy_start_prob(0.0)
+    _, info = env.reset(seed=1)
+    assert not info["easy_start"] and info["contact_events"] == 0
+    with pytest.raises(ValueError, match=r"probability 1\.5 must be in \[0, 1\]"):
+        base.set_easy_start_prob(1.5)
+    env.close()
+    door = gym.make(GUARDED_LOCATE_DOOR_ID, horizon_steps=100)
+    with pytest.raises(ValueError, match="locate_handle"):
+        door.unwrapped.set_easy_start_prob(0.5)
+
+
+def test_curriculum_settings_are_checked() -> None:
+    from train.curriculum import CURRICULUM_KEYS, parse_curriculum
+
+    assert parse_curriculum(None) is None and parse_curriculum(False) is None
+    assert parse_curriculum(True) == CURRICULUM_KEYS
+    assert parse_curriculum({"step": 0.5})["step"] == 0.5
+    with pytest.raises(ValueError, match="unknown curriculum key"):
+        parse_curriculum({"steps": 0.5})
+    with pytest.raises(ValueError, match=r"advance_at=1\.5"):
+        parse_curriculum({"advance_at": 1.5})
+    with pytest.raises(ValueError, match=r"window=0\.5"):
+        parse_curriculum({"window": 0.5})
+
+
+def test_training_with_the_curriculum_sets_the_easy_starts(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    import csv
+
+    import yaml
+
+    from train.trainer import TrainConfig, train
+
+    result = train(
+        TrainConfig(
+            algo="ppo",
+            env_id=GUARDED_LOCATE_HANDLE_ID,
+            timesteps=16,
+            n_envs=1,
+            log_folder=tmp_path,
+            eval_freq=0,
+            eval_episodes=1,
+            save_freq=0,
+            hyperparams={"n_steps": 16, "batch_size": 16, "n_epochs": 1},
+            env_kwargs={"horizon_steps": 150},
+            max_episode_steps=4,
+            progress=False,
+        )
+    )
+    config = yaml.safe_load((result.run_dir / "config.yml").read_text())
+    assert config["curriculum"]["advance_at"] == 0.6
+    with (result.run_dir / "progress.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    shares = [float(r["curriculum/own_start_share"]) for r in rows if r.get("curriculum/own_start_share")]
+    # No success in 16 moves: the share of the task's own starts stays at the yml's start_share.
+    assert shares and shares[-1] == 0.0

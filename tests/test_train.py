@@ -36,9 +36,11 @@ def test_every_hyperparameter_entry_resolves(algo: str) -> None:
     assert set(ENV_IDS) <= set(table)
     for env_id in ENV_IDS:
         assert env_id in gym.registry
-        for residual in (False, True):
+        # recurrent_ppo has no residual section: --residual needs a feed-forward model.
+        for residual in (False, True) if algo != "recurrent_ppo" else (False,):
             entry = load_hyperparams(algo, env_id, residual=residual)
-            assert entry["n_timesteps"] > 0 and entry["policy"] == "MlpPolicy"
+            policy = "MlpLstmPolicy" if algo == "recurrent_ppo" else "MlpPolicy"
+            assert entry["n_timesteps"] > 0 and entry["policy"] == policy
             kwargs = _algo_kwargs(entry)
             assert isinstance(kwargs["policy_kwargs"], dict)
             assert _parse_normalize(entry["normalize"]) is not None

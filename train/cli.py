@@ -1,4 +1,4 @@
-"""``hexdoor train``: train PPO or SAC on a hexdoor env (a thin layer over :mod:`train.trainer`).
+"""``hexdoor train``: train PPO, SAC or RecurrentPPO on a hexdoor env (a layer over :mod:`train.trainer`).
 
 Examples::
 
@@ -6,6 +6,10 @@ Examples::
     hexdoor train --algo ppo --env HexDoorLocateHandle-v0 --residual --n-envs 2
     hexdoor train --algo sac --env HexDoorLocateDoor-v0 --hyperparams learning_starts=5000 batch_size=128
     hexdoor train --algo ppo --env HexDoorLocateHandle-v0 --resume logs/ppo/HexDoorLocateHandle-v0_1
+    hexdoor train --algo recurrent_ppo --env HexDoorLocateHandle-v0 --max-episode-steps 3000
+    hexdoor train --algo ppo --env HexDoorLocateHandle-v0 --frame-stack 4
+    hexdoor train --algo bc --env HexDoorLocateHandle-v0 --dataset hexdoor/locate-handle/expert-v0
+    hexdoor train --algo ppo --env HexDoorLocateHandle-v0 --init logs/bc/HexDoorLocateHandle-v0_1
     python -m train.cli --algo ppo --env HexDoor-v0 --timesteps 2048 --eval-freq 1024 --max-episode-steps 200
 
 Hyperparameters come from ``train/hyperparams/<algo>.yml`` (keyed by env id, as in
@@ -32,7 +36,13 @@ def build_parser() -> argparse.ArgumentParser:
         prog="hexdoor train",
         description="Train a Stable-Baselines3 agent on a hexdoor env (rl-baselines3-zoo conventions).",
     )
-    p.add_argument("--algo", required=True, choices=["ppo", "sac"], help="algorithm")
+    p.add_argument(
+        "--algo",
+        required=True,
+        choices=["ppo", "sac", "recurrent_ppo", "bc"],
+        help="algorithm (recurrent_ppo: sb3-contrib's RecurrentPPO with an LSTM policy; bc: behaviour "
+        "cloning of a Minari dataset into a PPO or SAC model, train/bc.py)",
+    )
     p.add_argument("--env", required=True, help="env id, e.g. HexDoorLocateHandle-v0, HexDoorLocateDoor-v0")
     p.add_argument("--timesteps", type=int, default=None, help="env steps to train (default: the yml's)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
@@ -44,6 +54,21 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--residual-scale", type=float, default=None, help="correction scale (default: yml, 0.3)")
     p.add_argument("--resume", type=Path, default=None, help="checkpoint .zip, or a run folder to continue")
+    p.add_argument(
+        "--init",
+        type=Path,
+        default=None,
+        help="start a new run from this model's policy weights (a .zip or run folder, e.g. a BC run) and "
+        "its VecNormalize statistics; the yml's hyperparameters (train/finetune.py)",
+    )
+    p.add_argument(
+        "--critic-warmup",
+        type=int,
+        default=0,
+        metavar="STEPS",
+        help="with --init: freeze the actor for the updates on the first STEPS env steps while the "
+        "critic fits the initial policy's returns (default: 0, a plain fine-tune)",
+    )
     p.add_argument("--log-folder", type=Path, default=Path("logs"), help="root of the run folders")
     p.add_argument("--eval-freq", type=int, default=25_000, help="env steps between evals (0: end only)")
     p.add_argument("--eval-episodes", type=int, default=5, help="episodes per evaluation")
@@ -52,11 +77,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--hyperparams", nargs="*", default=[], metavar="KEY=VALUE", help="override yml values")
     p.add_argument("--env-kwargs", nargs="*", default=[], metavar="KEY=VALUE", help="gym.make keyword args")
     p.add_argument("--max-episode-steps", type=int, default=None, help="horizon (default: as registered)")
+    p.add_argument(
+        "--frame-stack",
+        type=int,
+        default=None,
+        metavar="K",
+        help="feed the policy the last K observations (VecFrameStack, outside VecNormalize; recorded "
+        "in config.yml, which hexdoor eval reads); default: a resumed run's, else the yml's, else 1",
+    )
     p.add_argument("--vec-env", default="auto", choices=["auto", "dummy", "subproc"], help="VecEnv class")
     p.add_argument("--device", default="cpu", help="torch device (default: cpu)")
     p.add_argument("--threads", type=int, default=1, help="torch threads (default: 1)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("-v", "--verbose", type=int, default=0, help="SB3 verbosity (0, 1, 2)")
+    from train.bc import add_bc_arguments
+
+    add_bc_arguments(p)
     return p
 
 
@@ -64,6 +100,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run ``hexdoor train`` with ``argv`` (default: ``sys.argv[1:]``); returns the exit status."""
     args_list = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(args_list)
+    if args.algo == "bc":
+        from train.bc import run_cli
+
+        return run_cli(args, args_list)
     from train.trainer import TrainConfig, parse_assignments, train
 
     try:
@@ -81,9 +121,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             save_freq=args.save_freq,
             save_replay_buffer=args.save_replay_buffer,
             resume=args.resume,
+            init=args.init,
+            critic_warmup=args.critic_warmup,
             hyperparams=parse_assignments(args.hyperparams),
             env_kwargs=parse_assignments(args.env_kwargs),
             max_episode_steps=args.max_episode_steps,
+            frame_stack=args.frame_stack,
             vec_env=args.vec_env,
             device=args.device,
             threads=args.threads,

@@ -18,6 +18,16 @@ Hyperparameters come from ``train/hyperparams/<algo>.yml``, keyed by env id
 The best model and its statistics are saved together, so a policy is never paired
 with statistics from a different moment of training.  One more evaluation runs at the
 end of training when the last one was earlier, so ``best_model.zip`` always exists.
+
+The algorithms are :data:`ALGOS`: PPO, SAC and sb3-contrib's RecurrentPPO
+(``recurrent_ppo``, an LSTM policy: the memory of where the tool has already searched).
+``frame_stack: K`` (``--frame-stack``) feeds any of them the last K observations through
+``VecFrameStack``, outside ``VecNormalize`` (:func:`_frame_stacked` says why); the
+harness rebuilds the same stack from ``config.yml``.
+
+``init`` (``--init MODEL``) starts a new run from a saved model's policy weights and its
+VecNormalize statistics, e.g. a behaviour-cloned model of :mod:`train.bc`; ``critic_warmup``
+(``--critic-warmup STEPS``) keeps its actor frozen while the critic fits (:mod:`train.finetune`).
 """
 
 from __future__ import annotations
@@ -39,6 +49,8 @@ import gymnasium as gym
 import numpy as np
 import yaml
 
+from train.curriculum import start_curriculum_callback, parse_curriculum
+
 __all__ = [
     "ALGOS",
     "HYPERPARAMS_DIR",
@@ -52,9 +64,19 @@ __all__ = [
 ]
 
 HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
-ALGOS = ("ppo", "sac")
+ALGOS = ("ppo", "sac", "recurrent_ppo")  # recurrent_ppo: sb3-contrib's RecurrentPPO (MlpLstmPolicy)
 #: Keys of a yml entry that are not arguments of the algorithm.
-_RUN_KEYS = ("n_timesteps", "policy", "n_envs", "normalize", "env_kwargs", "max_episode_steps", "residual")
+_RUN_KEYS = (
+    "n_timesteps",
+    "policy",
+    "n_envs",
+    "normalize",
+    "env_kwargs",
+    "max_episode_steps",
+    "residual",
+    "frame_stack",
+    "curriculum",
+)
 _RESIDUAL_KEYS = ("scale", "observe_expert_action")
 
 
@@ -81,7 +103,7 @@ def load_hyperparams(
     """The yml entry of ``env_id`` for ``algo``, with the residual section and overrides applied.
 
     Args:
-        algo: ``"ppo"`` or ``"sac"``.
+        algo: one of :data:`ALGOS` (``"ppo"``, ``"sac"``, ``"recurrent_ppo"``).
         env_id: the entry's key (a registered env id).
         overrides: values that replace the entry's (``--hyperparams key=value``).
         residual: merge the entry's ``residual:`` section (its keys other than ``scale`` and
@@ -262,9 +284,14 @@ class TrainConfig:
     save_freq: int = 50_000  # env steps between checkpoints (<= 0: none)
     save_replay_buffer: bool = False
     resume: Path | None = None
+    # --init: a new run from a saved model's policy weights and VecNormalize statistics (train/finetune.py)
+    init: Path | None = None
+    critic_warmup: int = 0  # with init: env steps of updates with the actor frozen (0: plain fine-tune)
     hyperparams: dict[str, Any] = field(default_factory=dict)
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     max_episode_steps: int | None = None  # None: as registered (or the yml's)
+    # VecFrameStack of this many observations (1: none); None: the resumed run's, else the yml's, else 1
+    frame_stack: int | None = None
     vec_env: str = "auto"  # "auto" (subproc when n_envs > 1), "dummy", "subproc"
     device: str = "cpu"
     threads: int = 1
@@ -448,6 +475,24 @@ class _Plan:
     max_episode_steps: int | None
     residual: dict[str, Any] | None
     resume: Path | None
+    frame_stack: int = 1
+    init: Path | None = None  # --init's model zip
+    curriculum: dict[str, float] | None = None  # train/curriculum.py settings (the yml's curriculum:)
+
+
+def _frame_stack(config: TrainConfig, entry: Mapping[str, Any], resume: Path | None) -> int:
+    """``--frame-stack``, else the resumed run's (its model expects it), else the yml's, else 1."""
+    value: Any = config.frame_stack
+    if value is None and resume is not None:
+        from eval.harness import model_run_config
+
+        value = model_run_config(resume)[1].get("frame_stack")
+    if value is None:
+        value = entry.get("frame_stack")
+    k = int(value or 1)
+    if k < 1:
+        raise ValueError(f"frame_stack={k} must be >= 1")
+    return k
 
 
 def _plan(config: TrainConfig) -> _Plan:
@@ -457,6 +502,8 @@ def _plan(config: TrainConfig) -> _Plan:
     if config.vec_env not in ("auto", "dummy", "subproc"):
         raise ValueError(f"vec_env={config.vec_env!r} must be auto, dummy or subproc")
     entry = load_hyperparams(config.algo, config.env_id, config.hyperparams, residual=config.residual)
+    if config.algo == "recurrent_ppo" and importlib.util.find_spec("sb3_contrib") is None:
+        raise ValueError("--algo recurrent_ppo needs sb3-contrib (pip install sb3-contrib; the learn extra)")
     n_envs = int(config.n_envs or entry.get("n_envs", 1))
     timesteps = int(config.timesteps or entry.get("n_timesteps", 0))
     if n_envs < 1 or timesteps < 1:
@@ -470,6 +517,13 @@ def _plan(config: TrainConfig) -> _Plan:
         if config.residual_scale is not None:
             residual["scale"] = float(config.residual_scale)
     max_steps = config.max_episode_steps or entry.get("max_episode_steps")
+    resume = _resolve_resume(config.resume) if config.resume is not None else None
+    frame_stack = _frame_stack(config, entry, resume)
+    if config.residual and (config.algo == "recurrent_ppo" or frame_stack > 1):
+        # train.residual.ResidualPolicy, which runs residual models, feeds one frame, no LSTM state.
+        raise ValueError(
+            "--residual takes a feed-forward model on single frames: not with recurrent_ppo or --frame-stack"
+        )
     return _Plan(
         entry=entry,
         n_envs=n_envs,
@@ -479,7 +533,10 @@ def _plan(config: TrainConfig) -> _Plan:
         env_kwargs={**dict(entry.get("env_kwargs") or {}), **config.env_kwargs},
         max_episode_steps=int(max_steps) if max_steps else None,
         residual=residual,
-        resume=_resolve_resume(config.resume) if config.resume is not None else None,
+        resume=resume,
+        frame_stack=frame_stack,
+        init=_finetune().resolve_init(config) if config.init is not None or config.critic_warmup else None,
+        curriculum=parse_curriculum(entry.get("curriculum")),
     )
 
 
@@ -495,8 +552,11 @@ def _write_run_files(run_dir: Path, config: TrainConfig, plan: _Plan, tb_note: s
         "hyperparams": {k: v for k, v in plan.entry.items() if k not in _RUN_KEYS},
         "env_kwargs": plan.env_kwargs,
         "max_episode_steps": plan.max_episode_steps,
+        "frame_stack": plan.frame_stack,  # VecFrameStack outside VecNormalize (see _build_envs)
+        "curriculum": plan.curriculum,
         "residual": {"enabled": True, **plan.residual} if plan.residual else None,
         "resumed_from": str(plan.resume) if plan.resume else None,
+        "init": {"model": str(plan.init), "critic_warmup": config.critic_warmup} if plan.init else None,
         "eval": {"freq": config.eval_freq, "episodes": config.eval_episodes},
         "checkpoints": {"freq": config.save_freq, "replay_buffer": config.save_replay_buffer},
         "vec_env": config.vec_env,
@@ -510,8 +570,27 @@ def _write_run_files(run_dir: Path, config: TrainConfig, plan: _Plan, tb_note: s
     (run_dir / "command.txt").write_text(shlex.join(command) + "\n", encoding="utf-8")
 
 
+def _frame_stacked(venv: Any, n_stack: int) -> Any:
+    """``VecFrameStack(venv, n_stack)``, or ``venv`` itself for ``n_stack == 1``.
+
+    It goes outside VecNormalize (as in rl-baselines3-zoo): VecNormalize sees and keeps the
+    statistics of single observations, so ``vecnormalize.pkl`` has the env's own shape
+    whatever ``frame_stack``, a resumed run loads it onto the raw VecEnv, and the harness
+    normalises each observation once and then stacks it (eval/harness.py).  The zeros that
+    pad the stack after a reset are then the running mean, never counted as samples.
+    """
+    if n_stack <= 1:
+        return venv
+    from stable_baselines3.common.vec_env import VecFrameStack
+
+    return VecFrameStack(venv, n_stack)
+
+
 def _build_envs(run_dir: Path, config: TrainConfig, plan: _Plan) -> tuple[Any, Any]:
-    """Training and evaluation VecEnvs, VecNormalize-wrapped where the yml says so."""
+    """Training and evaluation VecEnvs: VecNormalize where the yml says so, then VecFrameStack.
+
+    Both get the same wrappers in the same order, which EvalCallback's statistics sync needs.
+    """
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecNormalize
 
     def vec(n: int, first_rank: int, prefix: str) -> VecEnv:
@@ -532,32 +611,49 @@ def _build_envs(run_dir: Path, config: TrainConfig, plan: _Plan) -> tuple[Any, A
 
     train_env: VecEnv = vec(plan.n_envs, 0, "train_")
     eval_env: VecEnv = vec(1, 10_000, "eval_")
+    k = plan.frame_stack
     if plan.normalize is None:
-        return train_env, eval_env
+        return _frame_stacked(train_env, k), _frame_stacked(eval_env, k)
     kwargs = dict(plan.normalize)
     if kwargs.get("norm_reward", True) and "gamma" in plan.algo_kwargs:
         kwargs.setdefault("gamma", plan.algo_kwargs["gamma"])
-    stats = _companion(plan.resume, "vecnormalize") if plan.resume else None
+    source = plan.resume or plan.init  # --init carries its model's statistics over too
+    stats = _companion(source, "vecnormalize") if source else None
     if stats is not None:
         train_env = VecNormalize.load(str(stats), train_env)
         train_env.training = True
     else:
-        if plan.resume is not None:
-            print(f"note: no VecNormalize statistics next to {plan.resume}: fresh ones", file=sys.stderr)
+        if source is not None:
+            print(f"note: no VecNormalize statistics next to {source}: fresh ones", file=sys.stderr)
         train_env = VecNormalize(train_env, **kwargs)
     # Evaluation uses the training statistics (EvalCallback syncs them) and raw rewards.
     norm_obs = kwargs.get("norm_obs", True)
     eval_env = VecNormalize(eval_env, training=False, norm_obs=norm_obs, norm_reward=False)
-    return train_env, eval_env
+    return _frame_stacked(train_env, k), _frame_stacked(eval_env, k)
+
+
+def _finetune() -> Any:
+    """:mod:`train.finetune` (``--init``, ``--critic-warmup``), imported when used."""
+    import train.finetune
+
+    return train.finetune
+
+
+def _algo_class(algo: str) -> Any:
+    """The SB3 (or sb3-contrib) class of ``algo``."""
+    if algo == "recurrent_ppo":
+        from sb3_contrib import RecurrentPPO
+
+        return RecurrentPPO
+    from stable_baselines3 import PPO, SAC
+
+    return PPO if algo == "ppo" else SAC
 
 
 def _build_model(config: TrainConfig, plan: _Plan, train_env: Any) -> Any:
-    from stable_baselines3 import PPO, SAC
-    from stable_baselines3.common.base_class import BaseAlgorithm
-
-    algo_cls: type[BaseAlgorithm] = PPO if config.algo == "ppo" else SAC
+    algo_cls = _algo_class(config.algo)
     if plan.resume is None:
-        return algo_cls(
+        model = algo_cls(
             plan.entry.get("policy", "MlpPolicy"),
             train_env,
             seed=config.seed,
@@ -565,6 +661,9 @@ def _build_model(config: TrainConfig, plan: _Plan, train_env: Any) -> Any:
             verbose=config.verbose,
             **plan.algo_kwargs,
         )
+        if plan.init is not None:  # its policy weights into the fresh algorithm (train/finetune.py)
+            _finetune().load_init_weights(model, plan.init, config.env_id)
+        return model
     # The saved model keeps its own hyperparameters (as zoo's --trained-agent).
     model = algo_cls.load(str(plan.resume), env=train_env, device=config.device)
     buffer = _companion(plan.resume, "replay_buffer")
@@ -616,6 +715,10 @@ def train(config: TrainConfig) -> TrainResult:
             verbose=config.verbose,
         )
         callbacks: list[Any] = [eval_cb]
+        if config.critic_warmup > 0:
+            callbacks.append(_finetune().CriticWarmupCallback(config.critic_warmup))
+        if plan.curriculum is not None:
+            callbacks.append(start_curriculum_callback(plan.curriculum, verbose=config.verbose))
         if config.save_freq > 0:
             callbacks.append(
                 CheckpointCallback(

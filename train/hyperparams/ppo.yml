@@ -44,23 +44,29 @@ HexDoor-v0:
   gamma: 0.998
 
 # Decision-level handle search (hexdoor_env/guarded_envs.py): one step is one guarded move, an
-# episode tens of steps.  Small rollouts (128 moves per update with 2 workers), a discount over
-# moves, an entropy bonus to keep trying both directions.  Training episodes are cut at 90 s of
-# simulated time and 25 moves (the expert needs 40-85 s); evaluation uses the registered 240 s.
+# episode tens of steps.  Small rollouts (128 moves per update with 2 workers) and a discount over
+# moves.  Training episodes are cut at 90 s of simulated time and 15 moves (the expert needs 40-85 s); evaluation uses the registered 240 s.
+# The starts of training episodes follow the curriculum below; evaluations use the task's own.
 HexDoorLocateHandleGuarded-v0:
   <<: *default
-  n_timesteps: 12000
+  n_timesteps: 10240
   n_steps: 64
-  batch_size: 64
+  batch_size: 32
   n_epochs: 10
-  gamma: 0.99
+  gamma: 0.98
   gae_lambda: 0.95
-  learning_rate: 3.0e-4
-  ent_coef: 0.01
-  max_episode_steps: 25
+  learning_rate: 5.0e-4
+  ent_coef: 0.0
+  max_episode_steps: 15
   env_kwargs:
     horizon_steps: 4500
-  policy_kwargs: "dict(net_arch=dict(pi=[128, 128], vf=[128, 128]))"
+  policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]))"
+  # A start-state curriculum (train/curriculum.py): without it PPO met no success in 52 episodes.
+  curriculum:
+    start_share: 0.0
+    step: 0.25
+    advance_at: 0.6
+    window: 20
 
 HexDoorLocateDoorGuarded-v0:
   <<: *default

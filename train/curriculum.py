@@ -1,0 +1,93 @@
+"""A start-state curriculum for the decision-level handle search (no demonstrations, no expert).
+
+From-scratch PPO on ``HexDoorLocateHandleGuarded-v0`` almost never reaches the turning pose by
+chance: it takes a door touch, a back-off of 1-2 cm into the 29 mm door-lever gap, a sweep the
+right way and a drop, in that order (in the first 52 training episodes of a plain run: none).
+The curriculum starts training episodes nearer the goal and moves them back to the task's own
+start as the policy succeeds, a reverse curriculum in the sense of Florensa et al. (2017):
+
+* an *easy* start (:meth:`hexdoor_env.guarded_envs.GuardedMoveEnv.set_easy_start_prob`) has the
+  handle 0.2-0.6 m away and begins after the env itself touched the door and backed off into
+  the gap;
+* the share of the task's own starts begins at ``start_share`` and grows by ``step`` each time
+  the training success rate over the last ``window`` episodes reaches ``advance_at``, up to 1.
+
+Only the training envs get easy starts; evaluations (``EvalCallback``, ``hexdoor eval``) use the
+task's own start.  The physics, the observation, the rewards and success never change.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Mapping
+from typing import Any
+
+__all__ = ["CURRICULUM_KEYS", "parse_curriculum", "start_curriculum_callback"]
+
+#: Keys of the yml's ``curriculum:`` section, with their defaults.
+CURRICULUM_KEYS: dict[str, float] = {"start_share": 0.0, "step": 0.25, "advance_at": 0.7, "window": 20}
+
+
+def parse_curriculum(value: Any) -> dict[str, float] | None:
+    """The resolved ``curriculum:`` section (None or False: no curriculum).
+
+    Raises:
+        ValueError: an unknown key or a value out of range (named in the message).
+    """
+    if value is None or value is False:
+        return None
+    if value is True:
+        value = {}
+    if not isinstance(value, Mapping):
+        raise ValueError(f"curriculum must be a mapping or true, got {value!r}")
+    unknown = set(value) - set(CURRICULUM_KEYS)
+    if unknown:
+        raise ValueError(f"unknown curriculum key(s) {sorted(unknown)}; known: {sorted(CURRICULUM_KEYS)}")
+    out = {**CURRICULUM_KEYS, **{k: float(v) for k, v in value.items()}}
+    for key in ("start_share", "advance_at"):
+        if not 0.0 <= out[key] <= 1.0:
+            raise ValueError(f"curriculum {key}={out[key]!r} must be in [0, 1]")
+    if not 0.0 < out["step"] <= 1.0:
+        raise ValueError(f"curriculum step={out['step']!r} must be in (0, 1]")
+    if out["window"] < 1 or out["window"] != int(out["window"]):
+        raise ValueError(f"curriculum window={out['window']!r} must be a whole number >= 1")
+    return out
+
+
+def start_curriculum_callback(settings: Mapping[str, float], verbose: int = 0) -> Any:
+    """A ``BaseCallback`` that runs the curriculum on the training envs (built lazily: SB3 imports torch)."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class _Callback(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__(verbose=verbose)
+            self.share = float(settings["start_share"])
+            self.step = float(settings["step"])
+            self.advance_at = float(settings["advance_at"])
+            self.window = int(settings["window"])
+            self.recent: deque[float] = deque(maxlen=self.window)
+            self.stages: list[tuple[int, float]] = []  # (env step, share of the task's own starts)
+
+        def _apply(self) -> None:
+            self.training_env.env_method("set_easy_start_prob", 1.0 - self.share)
+            self.stages.append((int(self.num_timesteps), self.share))
+            self.logger.record("curriculum/own_start_share", self.share)
+            if self.verbose:
+                print(f"curriculum: own starts {self.share:.2f} at step {self.num_timesteps}")
+
+        def _on_training_start(self) -> None:
+            self._apply()
+
+        def _on_step(self) -> bool:
+            for info in self.locals.get("infos", ()):
+                if "episode" in info:  # an episode ended (Monitor): easy and own starts alike
+                    self.recent.append(float(bool(info.get("is_success", False))))
+            full = len(self.recent) == self.window
+            if self.share < 1.0 and full and sum(self.recent) / self.window >= self.advance_at:
+                self.share = min(1.0, self.share + self.step)
+                self.recent.clear()
+                self._apply()
+            self.logger.record("curriculum/own_start_share", self.share)
+            return True
+
+    return _Callback()

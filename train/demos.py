@@ -1,0 +1,849 @@
+r"""``hexdoor demos``: record a policy's episodes (by default the expert's) as a Minari dataset.
+
+Examples::
+
+    hexdoor demos --policy expert --env HexDoorLocateHandle-v0 --suite paper --episodes 20 \
+        --seed 5000 --workers 2 --out datasets
+    python -m train.demos --env HexDoorLocateDoor-v0 --episodes 2 --max-steps 200 --out /tmp/ds
+
+Each episode runs exactly as :func:`eval.harness.run_episode` runs it: ``gym.make(env_id,
+scenario_distribution=SUITES[suite], max_episode_steps=...)``, ``reset(seed=s)``, then on a
+phase env the expert is warm-started by :func:`eval.harness._warm_start`; a policy that
+requests its safe stop has ``declare_blocked()`` called before the next step (unless the
+env was made with ``stop_action``, where the expert's 7th action component stops it).
+Episode ``i`` uses seed ``seed + i``.
+
+The steps go through :class:`minari.DataCollector` (HDF5 storage, ``record_infos=True``).
+The dataset's id is ``hexdoor/<task>/expert-v0`` with ``<task>`` one of :data:`TASKS`
+(``--dataset-id`` overrides it) and it lives under ``--out`` (the Minari datasets root,
+``MINARI_DATASETS_PATH``), at ``<out>/<dataset id>/data``; ``minari.load_dataset(id)``
+reads it back with ``MINARI_DATASETS_PATH=<out>``.  Beside ``data/`` a ``report.json``
+lists every episode (seed, outcome, steps, return, wall time) and every crash with its
+traceback.
+
+**Infos.**  Minari stores infos only if every step has the same keys, types and shapes, so
+:class:`DemoInfoProjection` reduces each info to a fixed set (:func:`info_keys`):
+
+* ``is_success``, ``correct_outcome`` (bool);
+* ``termination`` (int): :data:`TERMINATION_CODES` (0: the episode goes on, or was truncated;
+  -1: a reason not in the table);
+* ``expert_phase`` (int): :data:`PHASE_CODES`, the phases of :mod:`policies.expert` (-1: any
+  other, e.g. a learned policy's ``"learned"``).  ``infos["expert_phase"][k + 1]`` is the
+  phase in which the policy chose ``actions[k]`` (the phase the harness reports for that
+  step); ``infos["expert_phase"][0]`` is the phase it started in (after the warm start);
+* ``sim_time`` (s), ``door_angle`` (rad), ``peak_tool_force`` (N, episode so far),
+  ``step_peak_tool_force`` (N, this step), all float;
+* the env's ``reward_*`` terms (float; their sum is the reward), which differ by env.
+
+Infos have one row more than actions: row 0 is the reset's.  The tables are also in the
+dataset's metadata (``storage.metadata["hexdoor"]``) and description.
+
+**Workers and crashes.**  Every episode records into its own :class:`minari.DataCollector`
+and its own temporary dataset (in a hidden folder of the root); only an episode that ran to
+its end is written there, so a crash (an exception in the env or the policy) leaves
+nothing behind but its entry in ``report.json``.  The finished episodes are then combined
+with :func:`minari.combine_datasets` in seed order, whatever the number of workers, and
+the result is moved into place.  Each episode's seed is kept in its episode metadata
+(``dataset.storage.get_episode_metadata([i])``, key ``seed``).
+
+**Metadata.**  ``algorithm_name``, ``author``, ``code_permalink`` (``git rev-parse HEAD``,
+when available; ``hexdoor.git_dirty`` says whether the tree had uncommitted changes),
+``requirements`` (the pinned packages, pip style), ``description``, and both
+``ref_min_score`` and ``ref_max_score``: the lowest and the highest return among the
+recorded episodes (no random-policy rollouts; they only fix the scale of
+:func:`minari.get_normalized_score`).  ``env_spec`` is the registered spec of the env with
+this run's horizon and JSON-able env kwargs; it carries no scenario distribution, so
+``dataset.recover_environment()`` builds the env on its default (``paper``) distribution:
+for another suite pass ``scenario_distribution=SUITES[suite]`` (``hexdoor.suite`` names it).
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; must precede the first mujoco import
+
+import argparse
+import contextlib
+import copy
+import json
+import multiprocessing
+import secrets
+import shutil
+import subprocess
+import sys
+import time
+import traceback
+import warnings
+from collections import Counter
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+__all__ = [
+    "DEFAULT_DATASET_IDS",
+    "PHASE_CODES",
+    "TASKS",
+    "TERMINATION_CODES",
+    "DemoInfoProjection",
+    "build_parser",
+    "dataset_env_id",
+    "default_dataset_id",
+    "info_keys",
+    "load_demo_dataset",
+    "main",
+    "record_demos",
+]
+
+#: Task names of the dataset ids, by env id.
+TASKS: Mapping[str, str] = {
+    "HexDoor-v0": "full",
+    "HexDoorLocateHandle-v0": "locate-handle",
+    "HexDoorLocateDoor-v0": "locate-door",
+}
+DEFAULT_DATASET_IDS: Mapping[str, str] = {env: f"hexdoor/{task}/expert-v0" for env, task in TASKS.items()}
+#: ``info["termination"]`` -> the recorded integer (``None``: not terminated).  Fixed: a new
+#: reason gets a new number at the end, the others keep theirs.
+TERMINATION_CODES: Mapping[str | None, int] = {
+    None: 0,
+    "success": 1,
+    "force_limit": 2,
+    "fall": 3,
+    "sim_unstable": 4,
+    "blocked": 5,
+    "estimate_off": 6,  # HexDoorLocateDoor-v0: a touch left the door estimate more than 2 deg off
+}
+#: The expert's phase (``policies.expert.PHASES``) -> the recorded integer.  Fixed like the above.
+PHASE_CODES: Mapping[str, int] = {
+    "locate_door": 0,
+    "align": 1,
+    "locate_handle": 2,
+    "open_door": 3,
+    "walk_through": 4,
+    "done": 5,
+    "stopped": 6,
+}
+UNKNOWN_CODE = -1
+#: Info keys every env has (the env's ``reward_*`` terms follow them).
+COMMON_INFO_KEYS = (
+    "is_success",
+    "correct_outcome",
+    "termination",
+    "expert_phase",
+    "sim_time",
+    "door_angle",
+    "peak_tool_force",
+    "step_peak_tool_force",
+)
+REPORT_FILE = "report.json"
+#: The id of each episode's temporary dataset (each in its own temporary root).
+_EPISODE_DATASET_ID = "episode-v0"
+_AUTHOR = "hexdoor project"
+_LEARN_HINT = "install the learning extra: pip install -c constraints.txt -e '.[learn]'"
+
+
+def _minari() -> Any:
+    try:
+        import minari
+    except ImportError as exc:  # an optional dependency
+        raise ImportError(f"hexdoor demos needs minari ({_LEARN_HINT}): {exc}") from exc
+    return minari
+
+
+def default_dataset_id(env_id: str) -> str:
+    """``hexdoor/<task>/expert-v0`` for a hexdoor env id.
+
+    Raises:
+        ValueError: an env id without a task name (use an explicit dataset id).
+    """
+    try:
+        return DEFAULT_DATASET_IDS[env_id]
+    except KeyError:
+        raise ValueError(f"no default dataset id for {env_id!r}: pass a dataset id") from None
+
+
+def termination_code(reason: Any) -> int:
+    """The :data:`TERMINATION_CODES` number of ``info["termination"]`` (-1: not in the table)."""
+    return TERMINATION_CODES.get(None if reason is None else str(reason), UNKNOWN_CODE)
+
+
+def phase_code(phase: Any) -> int:
+    """The :data:`PHASE_CODES` number of a policy phase (-1: not an expert phase)."""
+    return PHASE_CODES.get(str(phase), UNKNOWN_CODE)
+
+
+def info_keys(reward_keys: Sequence[str]) -> tuple[str, ...]:
+    """The recorded info keys: :data:`COMMON_INFO_KEYS`, then the env's reward terms (sorted)."""
+    return (*COMMON_INFO_KEYS, *sorted(reward_keys))
+
+
+class DemoInfoProjection(gym.Wrapper[Any, Any, Any, Any]):
+    """Reduce each info to the fixed keys of :func:`info_keys` (what Minari can store).
+
+    Args:
+        env: the env (its full info is read, the projection returned).
+        phase_fn: the policy's current phase (recorded as ``expert_phase``).
+        after_reset: called with the first observation right after the inner ``reset``
+            (where the policy is reset and warm-started), before the reset info is projected.
+        spec: the spec to report (the DataCollector stores it as the dataset's ``env_spec``).
+    """
+
+    def __init__(
+        self,
+        env: gym.Env[Any, Any],
+        phase_fn: Callable[[], Any],
+        *,
+        after_reset: Callable[[Any], None] | None = None,
+        spec: Any = None,
+    ) -> None:
+        super().__init__(env)
+        self._phase_fn = phase_fn
+        self._after_reset = after_reset
+        self._demo_spec = spec
+        self.reward_keys: tuple[str, ...] | None = None
+
+    @property
+    def spec(self) -> Any:  # type: ignore[override]
+        """The spec given to the constructor (else the env's)."""
+        return self._demo_spec if self._demo_spec is not None else self.env.spec
+
+    def project(self, info: Mapping[str, Any]) -> dict[str, Any]:
+        """The recorded subset of ``info``; raises ``KeyError`` where a key is missing."""
+        if self.reward_keys is None:
+            self.reward_keys = tuple(sorted(k for k in info if k.startswith("reward_")))
+        out: dict[str, Any] = {
+            "is_success": bool(info["is_success"]),
+            "correct_outcome": bool(info["correct_outcome"]),
+            "termination": termination_code(info["termination"]),
+            "expert_phase": phase_code(_phase_of(self._phase_fn())),
+            "sim_time": float(info["sim_time"]),
+            "door_angle": float(info["door_angle"]),
+            "peak_tool_force": float(info["peak_tool_force"]),
+            "step_peak_tool_force": float(info["step_peak_tool_force"]),
+        }
+        for key in self.reward_keys:
+            out[key] = float(info[key])
+        return out
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        """Reset the env, run ``after_reset``, return the projected info."""
+        obs, info = self.env.reset(**kwargs)
+        if self._after_reset is not None:
+            self._after_reset(obs)
+        return obs, self.project(info)
+
+    def step(self, action: Any) -> tuple[Any, Any, bool, bool, dict[str, Any]]:
+        """Step the env; return its info projected."""
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return obs, reward, terminated, truncated, self.project(info)
+
+
+def _phase_of(phase: Any) -> str:
+    phase = getattr(phase, "value", phase)
+    return "unknown" if phase is None else str(phase)
+
+
+# ---------------------------------------------------------------------------
+# Metadata helpers
+# ---------------------------------------------------------------------------
+_REPO_ROOT = Path(__file__).resolve().parents[1]
+
+
+def _git(*args: str) -> str | None:
+    try:
+        out = subprocess.run(
+            ["git", "-C", str(_REPO_ROOT), *args], capture_output=True, text=True, timeout=10, check=True
+        )
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out.stdout.strip()
+
+
+def git_commit() -> tuple[str | None, bool | None]:
+    """``(commit, dirty)`` of this checkout (``(None, None)`` outside git)."""
+    commit = _git("rev-parse", "HEAD")
+    if not commit:
+        return None, None
+    status = _git("status", "--porcelain", "--untracked-files=no")
+    return commit, (None if status is None else bool(status))
+
+
+def _requirements() -> list[str]:
+    """The packages a recording depends on, pip style (``name==version``)."""
+    import importlib.metadata
+
+    from hexdoor_env.versions import package_versions
+
+    found = dict(package_versions())
+    for name in ("minari", "h5py"):
+        try:
+            found[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            found[name] = None
+    return [f"{name}=={version}" for name, version in found.items() if version]
+
+
+def _jsonable_kwargs(kwargs: Mapping[str, Any]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in kwargs.items():
+        try:
+            json.dumps(value)
+        except (TypeError, ValueError):
+            continue
+        out[key] = value
+    return out
+
+
+def _demo_spec(env_id: str, max_steps: int | None, env_kwargs: Mapping[str, Any]) -> Any:
+    """The registered spec with this run's horizon and JSON-able env kwargs (no scenario distribution)."""
+    spec = copy.deepcopy(gym.spec(env_id))
+    if max_steps is not None:
+        spec.max_episode_steps = int(max_steps)
+    spec.kwargs = {**dict(spec.kwargs), **_jsonable_kwargs(env_kwargs)}
+    return spec
+
+
+def _description(
+    env_id: str, suite: str, policy: str, seeds: Sequence[int], max_steps: int | None, keys: Sequence[str]
+) -> str:
+    codes = ", ".join(
+        f"{code} = {name or 'none (running or truncated)'}" for name, code in TERMINATION_CODES.items()
+    )
+    phases = ", ".join(f"{code} = {name}" for name, code in PHASE_CODES.items())
+    span = f"{seeds[0]}-{seeds[-1]}" if seeds else "-"
+    return (
+        f"hexdoor: the {policy} policy on {env_id}, scenario suite '{suite}', reset seeds {span} "
+        f"(one episode per seed, in seed order), horizon {max_steps} steps of 20 ms. The expert is "
+        "warm-started in the phase a phase env starts in, as hexdoor eval does. Observations: the "
+        "F/T wrench and proprioception (no door state); actions: the virtual body wrench in [-1, 1]. "
+        f"Infos (one row more than actions; row 0 is the reset's): {', '.join(keys)}. "
+        f"termination: {codes}, -1 = other. expert_phase (row k + 1: the phase in which action k was "
+        f"chosen; row 0: the start phase): {phases}, -1 = other. ref_min_score / ref_max_score: the "
+        "lowest and highest return among these episodes (not a random policy's score)."
+    )
+
+
+# ---------------------------------------------------------------------------
+# One episode (in a worker)
+# ---------------------------------------------------------------------------
+@contextlib.contextmanager
+def _datasets_root(path: str | os.PathLike[str]) -> Iterator[Path]:
+    """Set ``MINARI_DATASETS_PATH`` for the block (restored after)."""
+    old = os.environ.get("MINARI_DATASETS_PATH")
+    os.environ["MINARI_DATASETS_PATH"] = str(path)
+    try:
+        yield Path(path)
+    finally:
+        if old is None:
+            os.environ.pop("MINARI_DATASETS_PATH", None)
+        else:
+            os.environ["MINARI_DATASETS_PATH"] = old
+
+
+def _configure_stop(policy: Any, base: Any) -> bool:
+    """Give the expert its stop component on a ``stop_action`` env; True where the env has one."""
+    stop_action = bool(getattr(base, "stop_action", False))
+    if stop_action and hasattr(policy, "stop_action"):
+        policy.stop_action = True
+    return stop_action
+
+
+def record_episode(job: Mapping[str, Any], policy_factory: Callable[[], Any] | None = None) -> dict[str, Any]:
+    """Record one episode into its own temporary dataset ``episode-v0`` under ``job["tmp_root"]``.
+
+    ``job`` holds ``policy_spec``, ``env_id``, ``suite``, ``seed``, ``max_steps``,
+    ``env_kwargs`` and ``tmp_root``.  Returns the episode's report entry: ``status``
+    (``"ok"`` or ``"crash"``), ``seed``, ``steps``, ``return``, ``termination``,
+    ``is_success``, ``correct_outcome``, ``sim_time_s``, ``wall_time_s``, ``error`` (a
+    traceback) and, for ``"ok"``, ``data_path``.  Never raises; a crashed episode leaves no
+    dataset behind.
+    """
+    from eval.harness import _phase_name, _warm_start, load_policy
+    from hexdoor_env.scenario import SUITES
+
+    t0 = time.perf_counter()
+    seed = int(job["seed"])
+    tmp_root = Path(job["tmp_root"])
+    rec: dict[str, Any] = {
+        "seed": seed,
+        "status": "crash",
+        "steps": 0,
+        "return": None,
+        "termination": None,
+        "is_success": False,
+        "correct_outcome": False,
+        "sim_time_s": 0.0,
+        "wall_time_s": 0.0,
+        "error": None,
+    }
+    env: Any = None
+    collector: Any = None
+    try:
+        minari = _minari()
+        tmp_root.mkdir(parents=True, exist_ok=True)
+        with _datasets_root(tmp_root):
+            kwargs = dict(job.get("env_kwargs") or {})
+            if job.get("max_steps") is not None:
+                kwargs["max_episode_steps"] = int(job["max_steps"])
+            env = gym.make(job["env_id"], scenario_distribution=SUITES[job["suite"]], **kwargs)
+            base = env.unwrapped
+            policy = policy_factory() if policy_factory is not None else load_policy(job["policy_spec"])
+            stop_action = _configure_stop(policy, base)
+
+            def after_reset(obs: Any) -> None:
+                policy.reset()
+                _warm_start(policy, base, obs)
+
+            wrapped = DemoInfoProjection(
+                env,
+                phase_fn=lambda: _phase_name(policy),
+                after_reset=after_reset,
+                spec=_demo_spec(job["env_id"], job.get("max_steps"), job.get("env_kwargs") or {}),
+            )
+            collector = minari.DataCollector(wrapped, record_infos=True, data_format="hdf5")
+            obs, info = collector.reset(seed=seed)
+            declared = False
+            total = 0.0
+            steps = 0
+            terminated = truncated = False
+            reason_code = 0
+            while not (terminated or truncated):
+                action = policy.act(obs)
+                if not stop_action and getattr(policy, "stop_requested", False) and not declared:
+                    base.declare_blocked()
+                    declared = True
+                obs, reward, terminated, truncated, info = collector.step(action)
+                total += float(reward)
+                steps += 1
+                reason_code = int(info["termination"])
+            rec["steps"] = steps
+            rec["return"] = total
+            rec["termination"] = next(
+                (str(name) for name, code in TERMINATION_CODES.items() if code == reason_code and name),
+                None if reason_code == 0 else "other",
+            )
+            rec["outcome"] = rec["termination"] if terminated else "timeout"
+            rec["is_success"] = bool(info["is_success"])
+            rec["correct_outcome"] = bool(info["correct_outcome"])
+            rec["sim_time_s"] = float(info["sim_time"])
+            rec["policy_phase_at_end"] = _phase_name(policy)
+            rec["stop_reason"] = getattr(policy, "stop_reason", None)
+            with warnings.catch_warnings():  # author_email, eval_env ...: set on the combined dataset
+                warnings.simplefilter("ignore")
+                collector.create_dataset(_EPISODE_DATASET_ID, algorithm_name=str(job["policy_spec"]))
+            rec["data_path"] = str(tmp_root / _EPISODE_DATASET_ID / "data")
+            rec["status"] = "ok"
+    except Exception:
+        rec["outcome"] = "crash"
+        rec["error"] = traceback.format_exc()
+    finally:
+        with contextlib.suppress(Exception):
+            if collector is not None:
+                collector.close()  # closes the env too, and drops the collector's temporary storage
+            elif env is not None:
+                env.close()
+        if rec["status"] != "ok":
+            shutil.rmtree(tmp_root, ignore_errors=True)
+        rec["wall_time_s"] = time.perf_counter() - t0
+    return rec
+
+
+def _record_job(job: dict[str, Any]) -> dict[str, Any]:
+    """Pool entry point (module level, so that ``spawn`` can pickle it)."""
+    try:
+        return record_episode(job)
+    except Exception:  # record_episode catches everything; the last line of defence
+        return {
+            "seed": job.get("seed"),
+            "status": "crash",
+            "outcome": "crash",
+            "error": traceback.format_exc(),
+        }
+
+
+def _worker_init() -> None:
+    from eval.harness import _worker_init as harness_worker_init
+
+    harness_worker_init()  # as hexdoor eval's workers: a learned policy runs single-threaded torch
+
+
+# ---------------------------------------------------------------------------
+# Many episodes
+# ---------------------------------------------------------------------------
+def _dir_bytes(path: Path) -> int:
+    return sum(p.stat().st_size for p in path.rglob("*") if p.is_file())
+
+
+def _combine(
+    records: Sequence[Mapping[str, Any]], dataset_id: str, work_root: Path, metadata: dict[str, Any]
+) -> Path:
+    """Combine the episodes' datasets, in the given order, into ``work_root/<dataset_id>``: its data."""
+    minari = _minari()
+    from minari.data_collector.callbacks import EpisodeMetadataCallback
+
+    with _datasets_root(work_root):
+        target = work_root / dataset_id
+        target.parent.mkdir(parents=True, exist_ok=True)  # combine_datasets makes only the last level
+        parts = [minari.MinariDataset(r["data_path"]) for r in records]
+        combined = minari.combine_datasets(parts, dataset_id)
+        storage = combined.storage
+        storage.update_metadata({**metadata, "combined_datasets": []})  # the parts are temporary
+        callback = EpisodeMetadataCallback()
+        episode_meta = [
+            {**callback(ep), "seed": int(r["seed"])}
+            for ep, r in zip(storage.get_episodes(range(storage.total_episodes)), records, strict=True)
+        ]
+        storage.update_episode_metadata(episode_meta)
+    return target / "data"
+
+
+def _install(data_dir: Path, root: Path, dataset_id: str, overwrite: bool) -> Path:
+    """Move a finished ``data`` folder to ``root/<dataset_id>/data`` (namespaces created as Minari does)."""
+    _minari()
+    from minari.dataset.minari_dataset import parse_dataset_id
+    from minari.namespace import create_namespace, list_local_namespaces
+
+    namespace = parse_dataset_id(dataset_id)[0]
+    with _datasets_root(root):
+        if namespace is not None and namespace not in list_local_namespaces():
+            create_namespace(namespace)
+        final = root / dataset_id
+        final.mkdir(parents=True, exist_ok=True)
+        if (final / "data").exists():
+            if not overwrite:
+                raise FileExistsError(f"dataset {dataset_id} appeared at {final} during the recording")
+            shutil.rmtree(final / "data")
+        os.replace(data_dir, final / "data")
+    return final
+
+
+def record_demos(
+    env_id: str,
+    suite: str = "paper",
+    episodes: int = 10,
+    seed: int = 0,
+    workers: int = 1,
+    out: str | os.PathLike[str] | None = None,
+    *,
+    policy: str = "expert",
+    dataset_id: str | None = None,
+    max_steps: int | None = None,
+    env_kwargs: Mapping[str, Any] | None = None,
+    progress: bool = True,
+    overwrite: bool = False,
+    author: str = _AUTHOR,
+    policy_factory: Callable[[], Any] | None = None,
+) -> dict[str, Any]:
+    """Record ``episodes`` episodes (seeds ``seed, seed + 1, ...``) as one Minari dataset.
+
+    Args:
+        env_id: ``HexDoor-v0``, ``HexDoorLocateHandle-v0`` or ``HexDoorLocateDoor-v0`` (any
+            registered hexdoor env with ``dataset_id`` given).
+        suite: a key of :data:`hexdoor_env.scenario.SUITES`.
+        episodes: number of episodes (>= 1).
+        seed: the first episode's seed.
+        workers: processes (``spawn``; 1: in this process).
+        out: the datasets root (``MINARI_DATASETS_PATH`` for the run); ``None``: the
+            current ``MINARI_DATASETS_PATH`` or Minari's default ``~/.minari/datasets``.
+        policy: a policy spec of :func:`eval.harness.load_policy` (default: the expert).
+        dataset_id: default :func:`default_dataset_id`.
+        max_steps: the horizon (``None``: as the env is registered).
+        env_kwargs: further ``gym.make`` keyword arguments (picklable for workers).
+        progress: show a tqdm bar.
+        overwrite: replace an existing dataset of the same id (else ``FileExistsError``).
+        author: the dataset's ``author``.
+        policy_factory: build the policy with this (in-process runs only; tests).
+
+    Returns:
+        The content of ``report.json``: ``dataset_id``, ``datasets_root``, ``path``,
+        ``env_id``, ``suite``, ``policy``, ``seeds``, ``episodes``, ``recorded``, ``crashed``
+        (seeds), ``outcomes``, ``total_steps``, ``size_bytes``, ``ref_min_score``,
+        ``ref_max_score``, ``wall_time_s`` and ``records`` (one per seed, in seed order).
+
+    Raises:
+        ValueError: bad counts, an unknown env, suite, policy or a malformed dataset id.
+        FileExistsError: the dataset exists and ``overwrite`` is false.
+        RuntimeError: every episode crashed (no dataset; ``report.json`` is written all the same).
+    """
+    from tqdm import tqdm
+
+    from eval.harness import atomic_write_json, resolve_policy, to_jsonable
+    from hexdoor_env import fastpath
+    from hexdoor_env.scenario import SUITES
+    from hexdoor_env.versions import package_versions
+
+    minari = _minari()
+    from minari.dataset.minari_dataset import parse_dataset_id
+    from minari.storage import get_dataset_path
+
+    if episodes < 1 or workers < 1:
+        raise ValueError(f"need episodes >= 1 and workers >= 1 (got {episodes}, {workers})")
+    if suite not in SUITES:
+        raise ValueError(f"unknown suite {suite!r}; known: {sorted(SUITES)}")
+    if env_id not in gym.registry:
+        raise ValueError(f"unknown env id {env_id!r}")
+    dataset_id = dataset_id or default_dataset_id(env_id)
+    parse_dataset_id(dataset_id)  # a malformed id fails here
+    if policy_factory is None:
+        resolve_policy(policy)
+    elif workers > 1:
+        raise ValueError("policy_factory needs workers=1 (a factory does not travel to worker processes)")
+    if max_steps is None:
+        max_steps = gym.spec(env_id).max_episode_steps
+    if out is None:
+        root = get_dataset_path().resolve()
+    else:
+        root = Path(out).resolve()
+    root.mkdir(parents=True, exist_ok=True)
+    final = root / dataset_id
+    if (final / "data").exists() and not overwrite:
+        raise FileExistsError(
+            f"dataset {dataset_id} already exists at {final} (overwrite it with --overwrite)"
+        )
+
+    seeds = [seed + i for i in range(episodes)]
+    work_root = root / f".hexdoor-demos-{os.getpid()}-{secrets.token_hex(4)}"  # hidden: Minari skips it
+    jobs = [
+        {
+            "policy_spec": policy,
+            "env_id": env_id,
+            "suite": suite,
+            "seed": s,
+            "max_steps": max_steps,
+            "env_kwargs": dict(env_kwargs or {}),
+            "tmp_root": str(work_root / f"seed-{s}"),
+        }
+        for s in seeds
+    ]
+    t0 = time.perf_counter()
+    records: list[dict[str, Any]] = []
+    workers = min(workers, episodes)
+    bar = tqdm(total=episodes, desc=f"{policy} demos on {env_id}", unit="ep", disable=not progress)
+
+    def collect(rec: dict[str, Any]) -> None:
+        records.append(rec)
+        ok = sum(r.get("status") == "ok" for r in records)
+        bar.set_postfix_str(f"recorded {ok}/{len(records)}")
+        bar.update(1)
+
+    try:
+        with _datasets_root(root):
+            try:
+                if workers == 1:
+                    for job in jobs:
+                        collect(record_episode(job, policy_factory) if policy_factory else _record_job(job))
+                else:
+                    ctx = multiprocessing.get_context("spawn")
+                    with ctx.Pool(processes=workers, initializer=_worker_init) as pool:
+                        for rec in pool.imap_unordered(_record_job, jobs, chunksize=1):
+                            collect(rec)
+            finally:
+                bar.close()
+            records.sort(key=lambda r: int(r["seed"]))
+            ok = [r for r in records if r.get("status") == "ok"]
+            crashed = [r for r in records if r.get("status") != "ok"]
+            commit, dirty = git_commit()
+            returns = [float(r["return"]) for r in ok]
+            hexdoor_meta: dict[str, Any] = {
+                "env_id": env_id,
+                "suite": suite,
+                "policy": policy,
+                "seeds": [r["seed"] for r in ok],
+                "crashed_seeds": [r["seed"] for r in crashed],
+                "max_episode_steps": max_steps,
+                "env_kwargs": _jsonable_kwargs(env_kwargs or {}),
+                "info_keys": None,
+                "termination_codes": {str(k or "none"): v for k, v in TERMINATION_CODES.items()},
+                "phase_codes": dict(PHASE_CODES),
+                "unknown_code": UNKNOWN_CODE,
+                "git_dirty": dirty,
+                "versions": package_versions(),
+                "control_backend": fastpath.backend(),
+                "return_mean": float(np.mean(returns)) if returns else None,
+            }
+            report: dict[str, Any] = {
+                "dataset_id": dataset_id,
+                "datasets_root": str(root),
+                "path": None,
+                "env_id": env_id,
+                "suite": suite,
+                "policy": policy,
+                "seeds": [seeds[0], seeds[-1]],
+                "episodes": episodes,
+                "workers": workers,
+                "max_steps": max_steps,
+                "recorded": len(ok),
+                "crashed": [r["seed"] for r in crashed],
+                "outcomes": dict(Counter(str(r.get("outcome")) for r in records).most_common()),
+                "total_steps": int(sum(int(r["steps"]) for r in ok)),
+                "size_bytes": None,
+                "ref_min_score": min(returns) if returns else None,
+                "ref_max_score": max(returns) if returns else None,
+                "code_permalink": commit,
+                "wall_time_s": None,
+                # data_path: the episode's temporary dataset, gone once combined
+                "records": [{k: v for k, v in r.items() if k != "data_path"} for r in records],
+            }
+            if ok:
+                first = minari.MinariDataset(ok[0]["data_path"])
+                keys = sorted(next(iter(first.storage.get_episodes([0])))["infos"])
+                hexdoor_meta["info_keys"] = list(info_keys([k for k in keys if k.startswith("reward_")]))
+                metadata: dict[str, Any] = {
+                    "algorithm_name": "hexdoor expert (policies/expert.py: the force-sensing state machine "
+                    "of Chen, Gao & Pan 2017)"
+                    if policy == "expert"
+                    else f"hexdoor policy {policy}",
+                    "author": {author},
+                    "requirements": _requirements(),
+                    "description": _description(
+                        env_id, suite, policy, hexdoor_meta["seeds"], max_steps, hexdoor_meta["info_keys"]
+                    ),
+                    "ref_min_score": float(min(returns)),
+                    "ref_max_score": float(max(returns)),
+                    "num_episodes_average_score": len(ok),
+                    "hexdoor": hexdoor_meta,
+                }
+                if commit:
+                    metadata["code_permalink"] = commit
+                data_dir = _combine(ok, dataset_id, work_root / "combined", metadata)
+                final = _install(data_dir, root, dataset_id, overwrite)
+                report["path"] = str(final)
+                report["size_bytes"] = _dir_bytes(final / "data")
+            report["wall_time_s"] = time.perf_counter() - t0
+            final.mkdir(parents=True, exist_ok=True)
+            atomic_write_json(final / REPORT_FILE, report)
+    finally:
+        shutil.rmtree(work_root, ignore_errors=True)
+    if not ok:
+        raise RuntimeError(f"every episode crashed; no dataset written (see {final / REPORT_FILE})")
+    return to_jsonable(report)
+
+
+# ---------------------------------------------------------------------------
+# Reading datasets back
+# ---------------------------------------------------------------------------
+def load_demo_dataset(dataset_id: str, root: str | os.PathLike[str] | None = None) -> Any:
+    """``minari.load_dataset(dataset_id)`` under ``root`` (default: ``MINARI_DATASETS_PATH``).
+
+    Raises:
+        FileNotFoundError: no such dataset (the message names it, the root and the ids there).
+    """
+    minari = _minari()
+    from minari.storage import get_dataset_path
+
+    with contextlib.ExitStack() as stack:
+        if root is not None:
+            stack.enter_context(_datasets_root(Path(root).resolve()))
+        where = get_dataset_path()
+        if not (get_dataset_path(dataset_id) / "data").is_dir():
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                known = sorted(minari.list_local_datasets())
+            raise FileNotFoundError(
+                f"no Minari dataset {dataset_id!r} under {where} (MINARI_DATASETS_PATH); "
+                f"datasets there: {known or 'none'}"
+            )
+        return minari.load_dataset(dataset_id)
+
+
+def dataset_env_id(dataset: Any) -> str | None:
+    """The env id a dataset was recorded on (its ``env_spec``, else ``metadata["hexdoor"]``)."""
+    spec = getattr(dataset.spec, "env_spec", None)
+    if spec is not None:
+        return str(spec.id)
+    meta = dataset.storage.metadata.get("hexdoor") or {}
+    env_id = meta.get("env_id")
+    return None if env_id is None else str(env_id)
+
+
+# ---------------------------------------------------------------------------
+# Command line
+# ---------------------------------------------------------------------------
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``hexdoor demos``."""
+    from hexdoor_env.scenario import SUITES
+
+    p = argparse.ArgumentParser(
+        prog="hexdoor demos",
+        description="Record a policy's episodes (default: the expert's) as a Minari dataset (HDF5).",
+    )
+    p.add_argument("--policy", default="expert", help="a policy spec as for hexdoor eval (default: expert)")
+    p.add_argument(
+        "--env",
+        default="HexDoor-v0",
+        help="a registered hexdoor env id: HexDoor-v0 (default), HexDoorLocateHandle-v0, "
+        "HexDoorLocateDoor-v0 or another (then with --dataset-id)",
+    )
+    p.add_argument("--suite", default="paper", choices=sorted(SUITES), help="scenario suite (default: paper)")
+    p.add_argument("--episodes", type=int, default=10, help="number of episodes (default: 10)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the first episode; episode i uses seed+i")
+    p.add_argument("--workers", type=int, default=1, help="worker processes (default: 1)")
+    p.add_argument(
+        "--out",
+        default=None,
+        help="datasets root, MINARI_DATASETS_PATH for the run (default: $MINARI_DATASETS_PATH or "
+        "~/.minari/datasets)",
+    )
+    p.add_argument("--dataset-id", default=None, help="dataset id (default: hexdoor/<task>/expert-v0)")
+    p.add_argument(
+        "--max-steps", type=int, default=None, help="horizon in 20 ms steps (default: as registered)"
+    )
+    p.add_argument("--env-kwargs", nargs="*", default=[], metavar="KEY=VALUE", help="gym.make keyword args")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing dataset of the same id")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``hexdoor demos`` with ``argv`` (default: ``sys.argv[1:]``); returns the exit status."""
+    args = build_parser().parse_args(list(sys.argv[1:] if argv is None else argv))
+    from train.trainer import parse_assignments
+
+    for name in ("episodes", "workers", "max_steps"):
+        value = getattr(args, name)
+        if value is not None and value < 1:
+            print(f"hexdoor demos: --{name.replace('_', '-')} must be >= 1", file=sys.stderr)
+            return 2
+    try:
+        report = record_demos(
+            args.env,
+            args.suite,
+            args.episodes,
+            args.seed,
+            args.workers,
+            args.out,
+            policy=args.policy,
+            dataset_id=args.dataset_id,
+            max_steps=args.max_steps,
+            env_kwargs=parse_assignments(args.env_kwargs),
+            progress=not args.no_progress,
+            overwrite=args.overwrite,
+        )
+    except (ValueError, ImportError, FileNotFoundError, FileExistsError) as exc:
+        print(f"hexdoor demos: {exc}", file=sys.stderr)
+        return 2
+    except RuntimeError as exc:
+        print(f"hexdoor demos: {exc}", file=sys.stderr)
+        return 1
+    size = report["size_bytes"] or 0
+    print(f"dataset        {report['dataset_id']} ({report['recorded']}/{report['episodes']} episodes)")
+    print(f"path           {report['path']}")
+    print(f"steps          {report['total_steps']}")
+    print(f"outcomes       {report['outcomes']}")
+    if report["crashed"]:
+        print(f"crashed seeds  {report['crashed']} (tracebacks in {REPORT_FILE})")
+    print(f"returns        min {report['ref_min_score']:.3f}, max {report['ref_max_score']:.3f}")
+    print(f"size on disk   {size / 1e6:.2f} MB")
+    print(f"wall time      {report['wall_time_s']:.1f} s ({report['workers']} workers)")
+    print(
+        f"read it with   MINARI_DATASETS_PATH={report['datasets_root']} "
+        f"minari.load_dataset({report['dataset_id']!r})"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
