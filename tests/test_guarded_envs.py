@@ -158,16 +158,16 @@ def test_an_easy_start_is_in_the_gap_and_a_sweep_and_a_drop_take_the_pose() -> N
     base = env.unwrapped
     assert base.easy_start_prob == 0.0
     base.set_easy_start_prob(1.0)
-    obs, info = env.reset(seed=1)
+    _, info = env.reset(seed=1)
     assert info["easy_start"]
     assert 0.2 <= abs(info["handle_offset"]) <= 0.6 + 0.05  # EASY_HANDLE_DISTANCE, tool to axis
     assert info["contact_events"] == 1  # the door, touched before the first decision
     # The sweep ends on the neck; the release leaves the tool lightly at it, so a drop straight
     # down (no back-off) slides past the neck onto the lever.
     side = "right" if info["handle_offset"] < 0.0 else "left"
-    obs, _, terminated, _, info = env.step(_action(side, 0.8))
+    _, _, terminated, _, info = env.step(_action(side, 0.8))
     assert info["move_outcome"] == "pulse" and not terminated
-    obs, _, terminated, _, info = env.step(_action("down", 0.1))
+    _, _, terminated, _, info = env.step(_action("down", 0.1))
     assert terminated and info["termination"] == "success"
     base.set_easy_start_prob(0.0)
     _, info = env.reset(seed=1)
