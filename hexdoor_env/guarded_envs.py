@@ -162,11 +162,13 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
     :meth:`guarded_move` runs one move given in SI units.
 
     ## Observation Space
-    ``Box(-inf, inf, (49 + 11 + 8 K + 8,))``, float64, laid out in ``observation_structure``:
+    ``Box(-inf, inf, (49 + 3 + 8 + 8 K + 8,))`` (``6 + ...`` with ``base_observation=False``),
+    float64, laid out in ``observation_structure``:
 
     | part | size | meaning |
     |---|---|---|
-    | ``base`` | 49 | the inner env's observation (F/T wrench and proprioception) |
+    | ``base`` | 49 or 0 | the inner env's observation (F/T wrench and proprioception) |
+    | ``ft_wrench`` | 0 or 6 | with ``base_observation=False`` instead: the tared F/T wrench (N, N m) |
     | ``tool_tip`` | 3 | tool tip, odometry (m) |
     | ``last_move`` | 8 | direction (3), distance asked and travelled (m), outcome one-hot (3) |
     | ``contacts`` | 8 K | the last K pulses, newest first (below) |
@@ -203,6 +205,7 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
     | max_distance | 1.6 | m, longest move of the continuous action |
     | w_time | 0.1 | reward per simulated second (a cost) |
     | horizon_steps | inner's | 50 Hz steps of simulated time before truncation (12000 / 4000) |
+    | base_observation | True | include the 49-float 50 Hz observation (False: only its tared wrench) |
     | others | | passed to the inner env (``scenario_distribution``, ``handle_distance``, ...) |
 
     ## Version History
@@ -248,6 +251,7 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
         max_distance: float = 1.6,
         w_time: float = 0.1,
         horizon_steps: int | None = None,
+        base_observation: bool = True,
         render_mode: str | None = None,
         **inner_kwargs: Any,
     ) -> None:
@@ -262,6 +266,7 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
             max_distance=max_distance,
             w_time=w_time,
             horizon_steps=horizon_steps,
+            base_observation=base_observation,
             render_mode=render_mode,
             **inner_kwargs,
         )
@@ -306,8 +311,10 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
             self.action_space: spaces.Space[Any] = spaces.MultiDiscrete([len(DIRECTIONS), len(DISTANCES)])
         else:
             self.action_space = spaces.Box(-1.0, 1.0, shape=(5,), dtype=np.float32)
+        self.base_observation = bool(base_observation)
         self.observation_structure = {
-            "base": OBSERVATION_SIZE,
+            "base": OBSERVATION_SIZE if self.base_observation else 0,
+            "ft_wrench": 0 if self.base_observation else 6,
             "tool_tip": 3,
             "last_move": 8,
             "contacts": 8 * self.contact_history,
@@ -744,9 +751,10 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
             unit = c_force / magnitude if magnitude > 0.0 else np.zeros(3)
             contacts[k] = [*(c_tip - tip), *unit, magnitude / self._threshold, 1.0]
         explored = np.concatenate([self._tip_min - tip, self._tip_max - tip])
+        base = self._obs if self.base_observation else self._obs[OBSERVATION_SLICES["ft_wrench"]] - self._bias
         obs = np.concatenate(
             [
-                np.asarray(self._obs, dtype=np.float64),
+                np.asarray(base, dtype=np.float64),
                 tip,
                 self._last_move,
                 contacts.ravel(),

@@ -28,11 +28,6 @@ from hexdoor_env.guarded_envs import DIRECTION_NAMES, DISTANCES, MOVE_OUTCOMES
 
 __all__ = ["GuardedSearchPolicy"]
 
-# Offsets into the decision-level observation (GuardedMoveEnv.observation_structure).
-_TIP = OBSERVATION_SIZE
-_LAST = _TIP + 3
-_OUTCOME = _LAST + 5
-
 
 def _move(direction: str, distance: float) -> NDArray[np.int64]:
     return np.array([DIRECTION_NAMES.index(direction), DISTANCES.index(distance)], dtype=np.int64)
@@ -44,13 +39,19 @@ class GuardedSearchPolicy:
     Args:
         task: ``"locate_handle"`` or ``"locate_door"``.
         search_range: m, sideways reach of the handle search on each side of the start.
+        base_observation: as the env's argument (the observation holds the 50 Hz one).
     """
 
-    def __init__(self, task: str = "locate_handle", search_range: float = 1.6) -> None:
+    def __init__(
+        self, task: str = "locate_handle", search_range: float = 1.6, *, base_observation: bool = True
+    ) -> None:
         if task not in ("locate_handle", "locate_door"):
             raise ValueError(f"task={task!r} must be 'locate_handle' or 'locate_door'")
         self.task = task
         self.search_range = float(search_range)
+        # Offsets into the decision-level observation (GuardedMoveEnv.observation_structure).
+        self._tip = OBSERVATION_SIZE if base_observation else 6
+        self._outcome = self._tip + 3 + 5
         self.stop_requested = False
         self.stop_reason: str | None = None
         self.estimates: dict[str, Any] = {}
@@ -68,11 +69,11 @@ class GuardedSearchPolicy:
         """The next move for a decision-level observation."""
         obs = np.asarray(obs, dtype=np.float64)
         outcome = (
-            MOVE_OUTCOMES[int(np.argmax(obs[_OUTCOME : _OUTCOME + 3]))]
+            MOVE_OUTCOMES[int(np.argmax(obs[self._outcome : self._outcome + 3]))]
             if self._last_action is not None
             else None
         )
-        tip_x = float(obs[_TIP])
+        tip_x = float(obs[self._tip])
         if self._start_x is None:
             self._start_x = tip_x
         action = self._handle(outcome, tip_x) if self.task == "locate_handle" else self._door(outcome)

@@ -71,3 +71,21 @@ def test_parallel_physics_pass_repeats_for_its_duration() -> None:
     assert len(passes) >= 2  # four states x 20 ticks is far less than 50 ms
     # The overall figure is the mean of equal-sized passes: inside their range (to rounding).
     assert min(passes) * (1 - 1e-12) <= overall <= max(passes) * (1 + 1e-12)
+
+
+def test_time_to_success_reads_the_monitor_files(tmp_path: Path) -> None:
+    from bench.bench_learning import time_to_success
+
+    monitor = tmp_path / "monitor"
+    monitor.mkdir()
+    lines = ['#{"t_start": 0, "env_id": "HexDoorLocateHandleGuarded-v0"}', "r,l,t,is_success,easy_start"]
+    # 10 easy successes (not counted), then 5 failures and 20 successes from the task's own start.
+    lines += [f"100,3,{t},True,True" for t in range(10)]
+    lines += [f"-5,9,{10 + t},False,False" for t in range(5)]
+    lines += [f"100,4,{15 + t},True,False" for t in range(20)]
+    (monitor / "train_0.monitor.csv").write_text("\n".join(lines) + "\n")
+    result = time_to_success(tmp_path, level=0.9, window=20)
+    assert result["own_start_episodes"] == 25
+    # The window of 20 first holds >= 18 successes at the 18th success (2 failures left in it).
+    assert result["reached_0.9"] == {"wall_s": 32.0, "env_steps": 5 * 9 + 18 * 4}
+    assert result["best_eval"] is None

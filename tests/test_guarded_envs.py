@@ -69,7 +69,8 @@ def test_a_move_into_the_door_ends_on_the_pulse_and_one_into_free_space_at_its_d
     assert info["move_outcome"] == "pulse"
     assert 0.07 < info["move_travelled"] < 0.15
     assert info["contact_events"] == 1
-    contacts = slice(sum(list(base.observation_structure.values())[:3]), None)
+    parts = list(base.observation_structure)
+    contacts = slice(sum(base.observation_structure[k] for k in parts[: parts.index("contacts")]), None)
     newest = obs[contacts][:8]
     assert newest[7] == 1.0  # the slot is filled
     assert newest[5] > 0.9  # the door pushes the tool back (+Z, RCS)

@@ -1,4 +1,4 @@
-"""Learning curves of training runs: success rate and return against environment steps.
+"""Learning curves of training runs: success rate and return against env steps and wall time.
 
 Reads what :mod:`train.trainer` writes into a run folder (``logs/<algo>/<env>_<n>/``):
 
@@ -43,6 +43,7 @@ class Curve:
 
     label: str
     steps: FloatArray  # env steps (all workers) at the end of each episode
+    wall: FloatArray  # s of wall time since its worker started, at the end of each episode
     returns: FloatArray
     successes: FloatArray  # 0/1
     eval_steps: FloatArray  # EvalCallback evaluations (may be empty)
@@ -88,6 +89,7 @@ def load_curve(run_dir: str | Path, label: str | None = None) -> Curve:
     return Curve(
         label=label or f"{run.parent.name}/{run.name}",
         steps=np.cumsum(arr[:, 2]),
+        wall=arr[:, 0],
         returns=arr[:, 1],
         successes=arr[:, 3],
         eval_steps=eval_steps,
@@ -107,15 +109,16 @@ def rolling_mean(values: FloatArray, window: int = WINDOW) -> FloatArray:
 
 
 def plot_curves(curves: Sequence[Curve], out: str | Path, title: str = "", window: int = WINDOW) -> Path:
-    """Two panels (success rate, return) against env steps, one line per run; returns the path."""
-    fig = Figure(figsize=(10, 4), dpi=110)
-    ax_s, ax_r = fig.subplots(1, 2)
+    """Success rate and return against env steps, and success rate against wall time; returns the path."""
+    fig = Figure(figsize=(14, 4), dpi=110)
+    ax_s, ax_r, ax_w = fig.subplots(1, 3)
     for k, curve in enumerate(curves):
         color = f"C{k}"
         if len(curve.steps):
             success = 100 * rolling_mean(curve.successes, window)
             ax_s.plot(curve.steps, success, color=color, label=curve.label)
             ax_r.plot(curve.steps, rolling_mean(curve.returns, window), color=color, label=curve.label)
+            ax_w.plot(curve.wall / 60.0, success, color=color, label=curve.label)
         if len(curve.eval_steps):
             ax_s.plot(curve.eval_steps, 100 * curve.eval_success, "o", color=color, ms=4)
             ax_r.plot(curve.eval_steps, curve.eval_return, "o", color=color, ms=4)
@@ -124,6 +127,10 @@ def plot_curves(curves: Sequence[Curve], out: str | Path, title: str = "", windo
     ax_r.set_ylabel(f"training return (mean of last {window} episodes)")
     for ax in (ax_s, ax_r):
         ax.set_xlabel("env steps (all workers)")
+    ax_w.set_ylabel(f"training success rate (%, last {window} episodes)")
+    ax_w.set_ylim(-3, 103)
+    ax_w.set_xlabel("wall time (min)")
+    for ax in (ax_s, ax_r, ax_w):
         ax.grid(alpha=0.3)
     ax_s.legend(fontsize=8, loc="best")
     note = "(lines: training episodes; dots: deterministic evaluations)"

@@ -262,7 +262,11 @@ def make_env(
             from train.residual import ResidualExpertWrapper
 
             env = ResidualExpertWrapper(env, **residual_kwargs)
-        return Monitor(env, filename=monitor_file, info_keywords=("is_success",))
+        # The decision-level envs' curriculum marks easy starts; the monitor keeps them apart.
+        keys = (
+            ("is_success", "easy_start") if hasattr(env.unwrapped, "set_easy_start_prob") else ("is_success",)
+        )
+        return Monitor(env, filename=monitor_file, info_keywords=keys)
 
     return thunk
 

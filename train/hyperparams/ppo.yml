@@ -44,22 +44,27 @@ HexDoor-v0:
   gamma: 0.998
 
 # Decision-level handle search (hexdoor_env/guarded_envs.py): one step is one guarded move, an
-# episode tens of steps.  Small rollouts (128 moves per update with 2 workers) and a discount over
-# moves.  Training episodes are cut at 90 s of simulated time and 15 moves (the expert needs 40-85 s); evaluation uses the registered 240 s.
+# episode tens of steps.  Small rollouts (128 moves per update with 2 workers), a learning rate
+# between the 3e-4 that barely moved the policy in 1152 moves and the 2e-3 (20 epochs, no entropy
+# bonus) that collapsed it after 5000 (docs/learning.md), a short discount over moves.  Training episodes are cut at 90 s of simulated time and 12 moves (the expert needs 8-81 s); evaluation uses the registered 240 s.
 # The starts of training episodes follow the curriculum below; evaluations use the task's own.
 HexDoorLocateHandleGuarded-v0:
   <<: *default
   n_timesteps: 10240
   n_steps: 64
-  batch_size: 32
+  batch_size: 64
   n_epochs: 10
-  gamma: 0.98
-  gae_lambda: 0.95
-  learning_rate: 5.0e-4
-  ent_coef: 0.0
-  max_episode_steps: 15
+  gamma: 0.95
+  gae_lambda: 0.9
+  learning_rate: 1.0e-3
+  ent_coef: 0.01
+  max_episode_steps: 12
   env_kwargs:
     horizon_steps: 4500
+    # The searcher's features and the tared wrench only: the 49 proprioceptive floats vary from
+    # move to move and cost a small-data learner its signal.
+    base_observation: false
+    contact_history: 2
   policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]))"
   # A start-state curriculum (train/curriculum.py): without it PPO met no success in 52 episodes.
   curriculum:
