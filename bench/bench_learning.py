@@ -9,8 +9,8 @@ It prints and writes (JSON):
    seconds per episode; next to it, in the same process, the 50 Hz phase env driven by the
    expert on the same seeds (steps per wall second, simulated seconds per wall second).
 2. **PPO training throughput** with 1 and 2 workers on both interfaces (``--ppo-steps`` env steps
-   each, no evaluation): env steps (moves or 50 Hz steps) per wall second and simulated seconds
-   per wall second.
+   each, no evaluation): env steps (moves or 50 Hz steps) per wall second and, at 50 Hz,
+   simulated seconds per wall second (0.02 s a step; a move's length varies).
 3. **Time to 90 % success** of finished training runs (``--runs``): from their monitor files, the
    wall time and env steps at which the training success rate over 20 consecutive episodes
    first reached 90 % (episodes from the task's own start only, where a curriculum ran), and
@@ -134,26 +134,20 @@ def bench_ppo(steps: int) -> dict[str, Any]:
                         progress=False,
                     )
                 )
-                sim = _monitor_sim_seconds(result.run_dir, env_id)
-                train_wall = result.wall_s - result.eval_wall_s
+                per_step = _monitor_sim_seconds(result.run_dir, env_id)
+                rate = result.train_steps_per_s
                 out[f"{env_id} x{n_envs}"] = {
                     "env_steps": result.timesteps,
-                    "env_steps_per_s": result.train_steps_per_s,
-                    "sim_s_per_wall_s": sim / train_wall if sim is not None and train_wall > 0 else None,
+                    "env_steps_per_s": rate,
+                    "sim_s_per_wall_s": per_step * rate if per_step is not None else None,
                 }
     return out
 
 
 def _monitor_sim_seconds(run_dir: Path, env_id: str) -> float | None:
-    """Simulated seconds of the finished training episodes (50 Hz steps x 0.02 s; moves: unknown)."""
-    if "Guarded" in env_id:
-        return None
-    total = 0
-    for path in (run_dir / "monitor").glob("train_*.monitor.csv"):
-        with path.open() as f:
-            f.readline()
-            total += sum(int(row["l"]) for row in csv.DictReader(f))
-    return total * 0.02
+    """Simulated seconds per training step: 0.02 s at 50 Hz; None for a move (its length varies)."""
+    del run_dir
+    return None if "Guarded" in env_id else 0.02
 
 
 def time_to_success(run_dir: Path, level: float = 0.9, window: int = 20) -> dict[str, Any]:
