@@ -6,7 +6,7 @@ dt = 1 ms); the repeats of all cases are interleaved so that a slow phase of the
 every case alike, and the median of the repeats is reported.
 
 Machines vary: the CPU speed of these shared machines changes by up to about 1.7x between runs
-(``shared/notes/mujoco-modeling.md``), so only the *ratio* hexdoor / Ant measured in one run is
+(measured in the project's development), so only the *ratio* hexdoor / Ant measured in one run is
 meaningful, never the absolute steps/s.
 
 Besides the speed it prints what the cost is made of: nv, the mean number of constraint rows

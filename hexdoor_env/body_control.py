@@ -7,7 +7,7 @@ integrated, every control period ``dt``, by semi-implicit Euler::
     M a_k = F_k - C v_{k-1};   v_k = v_{k-1} + a_k dt;   S_k = S_{k-1} + v_k dt
 
 with diagonal ``M`` and ``C``.  The steady speed is ``C^-1 F``.  The paper
-never defines its three angles (``equations.md`` section 4, item 4), so the
+never defines its three angles (``docs/paper.md``, decision 4), so the
 orientation part is integrated as an angular velocity in the ground frame and
 the orientation is kept as a rotation matrix: ``R_k = Exp(w_k dt) R_{k-1}``.
 

@@ -116,3 +116,13 @@ def invert_transform(pose: FloatArray) -> FloatArray:
     out[:3, :3] = rot.T
     out[:3, 3] = -rot.T @ pose[:3, 3]
     return out
+
+
+def rotation_vector(rot: FloatArray) -> FloatArray:
+    """Axis times angle of a rotation matrix (zero below 1e-9 rad)."""
+    cos = np.clip((np.trace(rot) - 1.0) / 2.0, -1.0, 1.0)
+    angle = float(np.arccos(cos))
+    if angle < 1e-9:
+        return np.zeros(3)
+    axis = np.array([rot[2, 1] - rot[1, 2], rot[0, 2] - rot[2, 0], rot[1, 0] - rot[0, 1]])
+    return axis / (2.0 * np.sin(angle)) * angle

@@ -29,6 +29,7 @@ from gymnasium.utils import EzPickle
 from numpy.typing import NDArray
 
 from hexdoor_env.door_env import OBSERVATION_SIZE, OBSERVATION_SLICES, observed_rotation
+from hexdoor_env.frames import rotation_vector
 from hexdoor_env.geometry import DEFAULT_GEOMETRY
 from hexdoor_env.phase_envs import (
     LOCATE_DOOR_STEPS,
@@ -306,7 +307,6 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
         self.horizon_steps = horizon
         self.expert_start_phase = self.inner.expert_start_phase
         self.easy_start_prob = 0.0
-        self._max_speed = float(self.inner.controller.body.params.max_speed)
         if action_mode == "discrete":
             self.action_space: spaces.Space[Any] = spaces.MultiDiscrete([len(DIRECTIONS), len(DISTANCES)])
         else:
@@ -643,7 +643,7 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
         action = np.zeros(6)
         action[:3] = rot.T @ velocity / md.max_speed
         rel = self._rot0 @ rot.T
-        omega = _ROTATION_GAIN * _rotation_vector(rel)
+        omega = _ROTATION_GAIN * rotation_vector(rel)
         action[3:] = rot.T @ omega / md.max_turn_rate
         return np.clip(action, -1.0, 1.0)
 
@@ -780,16 +780,6 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
         for name in self._reward_names:
             out.setdefault(name, 0.0)
         return out
-
-
-def _rotation_vector(rot: FloatArray) -> FloatArray:
-    """Axis-angle vector of a rotation matrix (small-angle safe)."""
-    cos = max(-1.0, min(1.0, (float(np.trace(rot)) - 1.0) / 2.0))
-    angle = math.acos(cos)
-    skew = np.array([rot[2, 1] - rot[1, 2], rot[0, 2] - rot[2, 0], rot[1, 0] - rot[0, 1]])
-    if angle < 1e-9:
-        return 0.5 * skew
-    return angle / (2.0 * math.sin(angle)) * skew
 
 
 def register_guarded_envs() -> None:

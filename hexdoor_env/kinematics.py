@@ -13,7 +13,7 @@ All maths is in the paper's frames (``hexdoor_env/frames.py``): RCS ``X`` right,
 back; the GCS uses the same axis convention.  Poses are 4x4 homogeneous transforms (``^G_R T``),
 point sets are ``(n, 3)`` arrays with one point per row (row ``i - 1`` for leg ``i``), SI units.
 
-Notation (``equations.md``, Eq 6): ``p = l_i1 - s`` (distance ``O_iL -> O_iA``),
+Notation (the paper's Eq. 6, ``docs/paper.md``): ``p = l_i1 - s`` (distance ``O_iL -> O_iA``),
 ``rho = sqrt(p^2 + h_S^2)``, ``gamma = atan(h_S / p)``, ``psi = theta_i2 + gamma`` and
 ``omega = sin(psi)``.  The two UPS length equations are equivalent to::
 
@@ -280,7 +280,7 @@ def _ik_core(feet_lcs: FloatArray, data: _LegData) -> tuple[FloatArray, FloatArr
     inv_rxz, inv_l1 = k.one / np.maximum(radii, k.tiny)
     lengths = rows[1:]
     p = l1 - k.s
-    # Eq 2 expanded (equations.md, derivation step 1): with the orthonormal ^iL_iA R,
+    # Eq 2 expanded: with the orthonormal ^iL_iA R,
     # l_{2,3}^2 = K - 2[h_U (p s2 + h_S c2) + d_U d_S c1 -/+ d_U s1 (p c2 - h_S s2)].
     common = p * p + k.const - k.two * (k.h_u * (p * y + k.h_s * rxz) * inv_l1 + k.dd * x * inv_rxz)
     cross = k.minus_2du * (z * inv_rxz) * ((p * rxz - k.h_s * y) * inv_l1)
@@ -931,7 +931,7 @@ def _trilateration_frame(points: list[Vec3]) -> _TriFrame:
     j = math.sqrt(ey[0] ** 2 + ey[1] ** 2 + ey[2] ** 2)
     ey = (ey[0] / j, ey[1] / j, ey[2] / j)
     ez = (ex[1] * ey[2] - ex[2] * ey[1], ex[2] * ey[0] - ex[0] * ey[2], ex[0] * ey[1] - ex[1] * ey[0])
-    # Eq 5 has two mirror solutions; the body stands above its feet (equations.md section 4 item 9).
+    # Eq 5 has two mirror solutions; the body stands above its feet (docs/paper.md, decision 9).
     sign = -1.0 if ez[1] < 0.0 else 1.0
     return _TriFrame((x1, y1, z1), ex, ey, ez, d, i, j, sign)
 

@@ -13,7 +13,7 @@ door).  ``y = 0`` is the centre of the doorway.
 Closed chains: each UPS chain is a tree of U joint (two hinges) and slide; its
 spherical joint S is a ``connect`` equality between the strut tip and the
 anchor site on the UP rod.  Loop-closure stiffness follows the measured
-settings in ``shared/notes/mujoco-modeling.md``.
+settings in ``hexdoor_env/assets/README.md``.
 
 Collision groups (contype / conaffinity bits): floor 1, feet 2, door and wall 4
 (they touch the feet, the deck and the tool, not each other), robot deck and
@@ -69,7 +69,8 @@ class DoorParameters:
 
     Defaults are the paper's test door (2025 x 1130 mm, with closer) and the
     handle-height statistics it cites (99-103 cm); the closer, handle spring and
-    latch values come from ``shared/notes/mujoco-modeling.md``.
+    latch values are this model's assumptions, with their reasons in
+    ``hexdoor_env/assets/README.md``.
     """
 
     door_width: float = 1.130  # m, leaf width

@@ -1,8 +1,8 @@
 """The paper's force-sensing state machine (Chen, Gao & Pan 2017, Fig. 4) as a policy for ``HexDoor-v0``.
 
 It sees only the observation (the F/T wrench and proprioception) and acts only
-through the 6-D virtual body wrench.  Phases, as in ``shared/paper/equations.md``
-section 2:
+through the 6-D virtual body wrench.  Phases, as in ``docs/paper.md``
+(the state machine):
 
 1. ``locate_door``: three forward touches O->A, O'->B, O''->C (back+left and
    back+down between them: Eq. 8 has back+up, see ``touch_raise``); door normal,
@@ -40,7 +40,7 @@ from numpy.typing import NDArray
 
 from hexdoor_env.body_control import MassDamperParams, rotation_vectors_to_matrices
 from hexdoor_env.door_env import OBSERVATION_SIZE, OBSERVATION_SLICES, observed_rotation
-from hexdoor_env.frames import rot_x, rot_y
+from hexdoor_env.frames import rot_x, rot_y, rotation_vector
 from hexdoor_env.geometry import DEFAULT_GEOMETRY, RobotGeometry
 
 FloatArray = NDArray[np.float64]
@@ -386,7 +386,7 @@ class ExpertPolicy:
         omega = None
         if target_rot is not None:
             rel = target_rot @ self.rotation.T
-            omega = p.rotation_gain * _rotation_vector(rel)
+            omega = p.rotation_gain * rotation_vector(rel)
             w = np.linalg.norm(omega)
             if w > p.turn_rate:
                 omega *= p.turn_rate / w
@@ -400,7 +400,7 @@ class ExpertPolicy:
         speed = speed or p.travel_speed
         while True:
             pos_ok = np.linalg.norm(target - self.position) < p.position_tolerance
-            rot_ok = target_rot is None or np.linalg.norm(_rotation_vector(target_rot @ self.rotation.T)) < (
+            rot_ok = target_rot is None or np.linalg.norm(rotation_vector(target_rot @ self.rotation.T)) < (
                 p.rotation_tolerance
             )
             if pos_ok and rot_ok:
@@ -592,7 +592,7 @@ class ExpertPolicy:
         a, b, c = touches
         normal = np.cross(a - b, c - b)  # Eq. (9)
         n_rcs = self.rot_o.T @ normal  # Eq. (10)
-        if n_rcs[2] < 0.0:  # choose the normal pointing at the robot (equations.md section 4, item 2)
+        if n_rcs[2] < 0.0:  # choose the normal pointing at the robot (docs/paper.md, decision 2)
             n_rcs = -n_rcs
         n_rcs /= np.linalg.norm(n_rcs)
         yaw = float(np.arctan2(n_rcs[0], n_rcs[2]))  # Eq. (12)
@@ -699,7 +699,7 @@ class ExpertPolicy:
         right: FloatArray,
         up: FloatArray,
     ) -> None:
-        """Eq. (17) with the rod, neck and lever radii (equations.md section 4, item 6)."""
+        """Eq. (17) with the rod, neck and lever radii (docs/paper.md, decision 6)."""
         p = self.params
         rot = self.door_rot
         tip_f = f_pos + rot @ self.geometry.tool_tip_rcs
@@ -820,16 +820,6 @@ class ExpertPolicy:
             if speed > p.door_side_speed:
                 velocity *= p.door_side_speed / speed
             yield self._action(velocity + hold)
-
-
-def _rotation_vector(rot: FloatArray) -> FloatArray:
-    """Axis times angle of a rotation matrix."""
-    cos = np.clip((np.trace(rot) - 1.0) / 2.0, -1.0, 1.0)
-    angle = float(np.arccos(cos))
-    if angle < 1e-9:
-        return np.zeros(3)
-    axis = np.array([rot[2, 1] - rot[1, 2], rot[0, 2] - rot[2, 0], rot[1, 0] - rot[0, 1]])
-    return axis / (2.0 * np.sin(angle)) * angle
 
 
 __all__ = ["PHASES", "ExpertParams", "ExpertPolicy", "rotation_vectors_to_matrices"]
