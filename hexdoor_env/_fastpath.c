@@ -211,7 +211,7 @@ fail:
 }
 
 /* ------------------------------------------------------------------ Eqs 2-3 */
-/* Layout of the packed leg data (kinematics._LegData.packed). */
+/* Layout of the packed leg data (kinematics/leg_data.py, _LegData.packed). */
 enum {
     LD_ROT = 0,          /* (6, 3, 3) */
     LD_TRANS = 54,       /* (6, 3) */
@@ -343,7 +343,7 @@ enum {
     WC_SIZE
 };
 
-/* kinematics._warm_leg; returns 0 where the Python returns None. */
+/* kinematics/stance_estimator.py, _warm_leg; returns 0 where the Python returns None. */
 static int warm_leg(double l1, double l2, double l3, double omega, const double *k, double out[4]) {
     const int max_steps = (int)k[WC_MAX_STEPS], min_steps = (int)k[WC_MIN_STEPS];
     const double step_tol = k[WC_STEP_TOL];
@@ -393,7 +393,7 @@ static double py_max9(const double v[9]) {
     return m;
 }
 
-/* kinematics._polar_rotation, without its SVD fallback: returns 0 where it would take it. */
+/* kinematics/stance.py, _polar_rotation, without its SVD fallback: returns 0 where it would take it. */
 static int polar_rotation(const double m[9], const double *k, double out[9]) {
     double x[9];
     memcpy(x, m, sizeof(x));
@@ -437,7 +437,7 @@ static void mul_nn(const double r[9], const double e[9], double n[9]) {
             n[3 * i + j] = (r[3 * i] * e[j] + r[3 * i + 1] * e[3 + j]) + r[3 * i + 2] * e[6 + j];
 }
 
-/* kinematics._rotation_near; returns 0 where the Python returns None. */
+/* kinematics/stance.py, _rotation_near; returns 0 where the Python returns None. */
 static int rotation_near(const double hm[9], const double guess[9], const double *k, double out[9]) {
     double r[9], a[9], e[9];
     memcpy(r, guess, sizeof(r));
@@ -476,7 +476,7 @@ static int rotation_near(const double hm[9], const double guess[9], const double
     return 0;
 }
 
-/* Layout of a packed ground fit (kinematics._GroundFit.packed). */
+/* Layout of a packed ground fit (kinematics/stance.py, _GroundFit.packed). */
 enum { GF_N = 0, GF_P1 = 1, GF_EX = 4, GF_EY = 7, GF_EZ = 10, GF_D = 13, GF_I, GF_J, GF_SIGN, GF_GROUND };
 /* ... and for n > 3 feet: [n, centroid (3), centred feet (n x 3)]. */
 enum { GF_CENTROID = 1, GF_CENTRED = 4 };
@@ -822,13 +822,13 @@ static PyMethodDef methods[] = {
     {"rollout", (PyCFunction)(void (*)(void))fp_rollout, METH_FASTCALL,
      "MassDamper.rollout for ticks >= 2 (see body_control.py)."},
     {"ik_batch", (PyCFunction)(void (*)(void))fp_ik_batch, METH_FASTCALL,
-     "inverse_kinematics_batch's arithmetic (see kinematics.py)."},
+     "inverse_kinematics_batch's arithmetic (see hexdoor_env/kinematics/)."},
     {"foot_offsets", (PyCFunction)(void (*)(void))fp_foot_offsets, METH_FASTCALL,
      "TripodGait.offset_list / _predicted_offsets (see gait.py)."},
     {"gait_ticks", (PyCFunction)(void (*)(void))fp_gait_ticks, METH_FASTCALL,
      "TripodGait.plan's per-tick arrays (see gait.py)."},
     {"stance_estimate", (PyCFunction)(void (*)(void))fp_stance_estimate, METH_FASTCALL,
-     "StanceEstimator.estimate's warm path (see kinematics.py)."},
+     "StanceEstimator.estimate's warm path (see hexdoor_env/kinematics/)."},
     {NULL, NULL, 0, NULL},
 };
 
