@@ -28,14 +28,14 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 
-from eval.harness import (
-    HANDLE_OFFSET_BIN_M,
-    TRACE_FEET,
-    YAW_BIN_DEG,
-    atomic_path,
-    handle_lateral_offset,
-    wilson_interval,
-)
+from eval.output import atomic_path
+from eval.stats import handle_lateral_offset, wilson_interval
+
+#: Representative feet of the paper's plots (legs 2 and 5, 1-based).
+TRACE_FEET = (2, 5)
+#: Yaw and handle-offset bin widths of the summary figures.
+YAW_BIN_DEG = 15.0
+HANDLE_OFFSET_BIN_M = 0.15
 
 TRACES_PNG = "episode_traces.png"
 YAW_PNG = "success_by_yaw.png"

@@ -1,0 +1,146 @@
+"""Statistics of an evaluation: Wilson intervals, summaries of episode records, estimation errors."""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from eval.records import CRASH
+
+#: Two-sided 95 % normal quantile.
+Z95 = 1.959963984540054
+
+
+def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion (default 95 %); ``(0, 1)`` when ``n == 0``."""
+    if n < 0 or not 0 <= successes <= n:
+        raise ValueError(f"need 0 <= successes ({successes}) <= n ({n})")
+    if n == 0:
+        return (0.0, 1.0)
+    p = successes / n
+    z2 = z * z
+    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
+    half = z / (1 + z2 / n) * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n))
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def _stats(values: Sequence[float | None], keys: Sequence[str]) -> dict[str, float | int | None]:
+    xs = np.array([v for v in values if v is not None and math.isfinite(v)], dtype=np.float64)
+    funcs: dict[str, Callable[[NDArray[np.float64]], float]] = {
+        "mean": lambda a: float(np.mean(a)),
+        "median": lambda a: float(np.median(a)),
+        "max": lambda a: float(np.max(a)),
+        "min": lambda a: float(np.min(a)),
+        "total": lambda a: float(np.sum(a)),
+    }
+    out: dict[str, float | int | None] = {k: (funcs[k](xs) if xs.size else None) for k in keys}
+    out["n"] = int(xs.size)
+    return out
+
+
+def handle_lateral_offset(scenario: Mapping[str, Any]) -> float:
+    """|handle - robot| along the door plane at the start (m), from a scenario dict.
+
+    The handle axis is ``door_width / 2 - HANDLE_BACKSET`` from the door centre, on the
+    scenario's ``handle_side`` as the robot facing the door sees it (right = world ``-y``);
+    the robot centre is at world ``y = lateral_offset``.
+    """
+    from hexdoor_env.scene import HANDLE_BACKSET
+
+    sign = -1.0 if scenario["handle_side"] == "right" else 1.0
+    handle_y = sign * (float(scenario["door_width"]) / 2.0 - HANDLE_BACKSET)
+    return abs(handle_y - float(scenario["lateral_offset"]))
+
+
+def _wrap_deg(angle: float) -> float:
+    return (angle + 180.0) % 360.0 - 180.0
+
+
+def estimation_errors(estimates: Mapping[str, Any], truth: Mapping[str, Any]) -> dict[str, float | None]:
+    """Errors of a policy's estimates against ``env.unwrapped.ground_truth()`` (same start frame).
+
+    ``door_yaw_error_deg = |est yaw - true yaw|`` (wrapped to 180 deg),
+    ``door_normal_error_deg`` the angle between the normals, ``handle_error_mm =
+    1000 |est handle_origin - true handle_origin_start|``; ``None`` where the estimate is missing.
+    """
+    out: dict[str, float | None] = {
+        "door_yaw_error_deg": None,
+        "door_normal_error_deg": None,
+        "handle_error_mm": None,
+    }
+
+    def vec(key: str) -> NDArray[np.float64] | None:
+        value = estimates.get(key)
+        if value is None:
+            return None
+        arr = np.asarray(value, dtype=np.float64).ravel()
+        return arr if arr.shape == (3,) and np.all(np.isfinite(arr)) else None
+
+    yaw = estimates.get("door_yaw_deg")
+    if yaw is not None and math.isfinite(float(yaw)):
+        out["door_yaw_error_deg"] = abs(_wrap_deg(float(yaw) - float(truth["door_yaw_deg"])))
+    normal = vec("door_normal")
+    if normal is not None and np.linalg.norm(normal) > 0:
+        true_n = np.asarray(truth["door_normal_start"], dtype=np.float64)
+        cos = float(np.dot(normal, true_n) / (np.linalg.norm(normal) * np.linalg.norm(true_n)))
+        out["door_normal_error_deg"] = math.degrees(math.acos(max(-1.0, min(1.0, cos))))
+    handle = vec("handle_origin")
+    if handle is not None:
+        true_h = np.asarray(truth["handle_origin_start"], dtype=np.float64)
+        out["handle_error_mm"] = 1000.0 * float(np.linalg.norm(handle - true_h))
+    return out
+
+
+def summarise(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """The summary statistics of a list of episode records (see :func:`eval.harness.evaluate`)."""
+    n = len(records)
+    successes = sum(bool(r.get("is_success")) for r in records)
+    correct = sum(bool(r.get("correct_outcome")) for r in records)
+    failed = [r for r in records if not r.get("correct_outcome")]
+    sim = [float(r.get("sim_time_s") or 0.0) for r in records]
+    wall = [float(r.get("wall_time_s") or 0.0) for r in records]
+    return {
+        "success_rate": successes / n if n else 0.0,
+        "successes": successes,
+        "success_ci95": list(wilson_interval(successes, n)),
+        "correct_outcome_rate": correct / n if n else 0.0,
+        "correct_outcomes": correct,
+        "correct_outcome_ci95": list(wilson_interval(correct, n)),
+        "outcomes": dict(Counter(str(r.get("outcome")) for r in records).most_common()),
+        "failures": len(failed),
+        "failures_by_phase": dict(Counter(str(r.get("final_phase")) for r in failed).most_common()),
+        "failures_by_termination": dict(Counter(str(r.get("outcome")) for r in failed).most_common()),
+        "crashes": sum(r.get("outcome") == CRASH for r in records),
+        "door_yaw_error_deg": _stats(
+            [r.get("door_yaw_error_deg") for r in records], ("mean", "median", "max")
+        ),
+        "door_normal_error_deg": _stats(
+            [r.get("door_normal_error_deg") for r in records], ("mean", "median", "max")
+        ),
+        "handle_error_mm": _stats([r.get("handle_error_mm") for r in records], ("mean", "median", "max")),
+        "peak_tool_force_n": _stats([r.get("peak_tool_force_n") for r in records], ("median", "max")),
+        "peak_tool_force_by_phase_n": _phase_peak_stats(records),
+        "sim_time_s": _stats(sim, ("median", "mean", "total")),
+        # Simulated time of the successful episodes: the time to locate on the phase envs.
+        "success_sim_time_s": _stats(
+            [float(r.get("sim_time_s") or 0.0) for r in records if r.get("is_success")],
+            ("median", "mean", "max"),
+        ),
+        "wall_time_s": _stats(wall, ("median", "mean", "total")),
+        "steps": _stats([float(r.get("steps") or 0) for r in records], ("median", "total")),
+        "realtime_factor": (sum(sim) / sum(wall)) if sum(wall) > 0 else None,
+    }
+
+
+def _phase_peak_stats(records: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, float | int | None]]:
+    """Per phase, over the episodes that reached it: median and max of the phase's peak tool force."""
+    by_phase: dict[str, list[float]] = {}
+    for r in records:
+        for phase, peak in (r.get("peak_tool_force_by_phase_n") or {}).items():
+            by_phase.setdefault(str(phase), []).append(float(peak))
+    return {phase: _stats(peaks, ("median", "max")) for phase, peaks in by_phase.items()}
