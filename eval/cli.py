@@ -85,6 +85,16 @@ def build_parser() -> argparse.ArgumentParser:
         help="max steps per episode, 20 ms each (default: as the env is registered; HexDoor-v0: "
         "15000 = 300 s)",
     )
+    ev.add_argument(
+        "--env-kwargs", nargs="*", default=[], metavar="KEY=VALUE", help="gym.make keyword args of the env"
+    )
+    ev.add_argument(
+        "--policy-kwargs",
+        nargs="*",
+        default=[],
+        metavar="KEY=VALUE",
+        help="keyword args of a 'module:Class' policy (e.g. model=models/NAME)",
+    )
     ev.add_argument("--no-progress", action="store_true", help="no progress bar")
     ev.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     sub.add_parser(
@@ -123,6 +133,10 @@ def _eval(args: argparse.Namespace) -> int:
             print(f"hexdoor eval: --{name.replace('_', '-')} must be >= 1", file=sys.stderr)
             return 2
     try:
+        from train.trainer import parse_assignments  # YAML scalars, as hexdoor train reads them
+
+        env_kwargs = parse_assignments(args.env_kwargs)
+        policy_kwargs = parse_assignments(args.policy_kwargs)
         results = evaluate(
             args.policy,
             args.suite,
@@ -135,6 +149,8 @@ def _eval(args: argparse.Namespace) -> int:
             max_steps=args.max_steps,
             figures=not args.no_figures,
             env_id=args.env,
+            env_kwargs=env_kwargs or None,
+            policy_kwargs=policy_kwargs or None,
         )
     except (ValueError, ImportError, FileNotFoundError) as exc:  # a bad spec: no episode was run
         print(f"hexdoor eval: {exc}", file=sys.stderr)

@@ -63,6 +63,7 @@ def run_episode(
     env_kwargs: Mapping[str, Any] | None = None,
     policy_factory: Callable[[], Any] | None = None,
     env_id: str = DEFAULT_ENV_ID,
+    policy_kwargs: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Run one episode and return its JSON-serialisable record.
 
@@ -77,6 +78,7 @@ def run_episode(
             ``None``: the horizon ``env_id`` is registered with.
         env_kwargs: further ``HexDoorEnv`` keyword arguments.
         policy_factory: build the policy with this instead of ``load_policy(policy_spec)``.
+        policy_kwargs: keyword arguments of a ``module:attribute`` policy (:func:`load_policy`).
         env_id: ``HexDoor-v0`` or a phase env (``HexDoorLocateHandle-v0``,
             ``HexDoorLocateDoor-v0``).  Where the env starts mid-task (its
             ``expert_start_phase``), a policy with ``warm_start`` (the expert) is resumed in
@@ -97,7 +99,9 @@ def run_episode(
     ep = _Episode()
     try:
         ep.env = _make_env(env_id, suite, max_steps, env_kwargs, video_path)
-        ep.policy = policy_factory() if policy_factory is not None else load_policy(policy_spec)
+        ep.policy = (
+            policy_factory() if policy_factory is not None else load_policy(policy_spec, policy_kwargs)
+        )
         obs, truth = _start(ep, rec, int(seed))
         if video_path is not None:
             ep.video = VideoWriter(video_path, fps=VIDEO_FPS)

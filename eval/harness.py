@@ -175,6 +175,7 @@ def evaluate(
     env_kwargs: Mapping[str, Any] | None = None,
     figures: bool = True,
     env_id: str | None = None,
+    policy_kwargs: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Evaluate a policy on ``episodes`` episodes of a suite and write the results into ``out_dir``.
 
@@ -200,6 +201,7 @@ def evaluate(
         figures: write the PNG figures.
         env_id: the env to run (see :func:`run_episode`); ``None``: the env a saved model's
             ``config.yml`` records, else :data:`DEFAULT_ENV_ID` (:func:`resolve_env`).
+        policy_kwargs: keyword arguments of a ``module:attribute`` policy (picklable for workers).
 
     Returns:
         The content of ``results.json`` (its fields: :func:`_results_document`).
@@ -210,7 +212,9 @@ def evaluate(
         ImportError: the policy's module cannot be imported.
         FileNotFoundError: a saved model that does not exist.
     """
-    run = _resolve_run(policy_spec, suite, episodes, seed, workers, max_steps, env_kwargs, env_id)
+    run = _resolve_run(
+        policy_spec, suite, episodes, seed, workers, max_steps, env_kwargs, env_id, policy_kwargs
+    )
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     video_name = f"episode_{seed}.mp4" if video else None
@@ -240,6 +244,7 @@ class _Run:
     max_steps: int | None
     env_id: str
     env_kwargs: dict[str, Any]
+    policy_kwargs: dict[str, Any]
 
 
 def _resolve_run(
@@ -251,6 +256,7 @@ def _resolve_run(
     max_steps: int | None,
     env_kwargs: Mapping[str, Any] | None,
     env_id: str | None,
+    policy_kwargs: Mapping[str, Any] | None = None,
 ) -> _Run:
     """Check :func:`evaluate`'s arguments and resolve the env, its keyword arguments and horizon.
 
@@ -263,13 +269,23 @@ def _resolve_run(
         raise ValueError(f"workers={workers} must be >= 1")
     if suite not in SUITES:
         raise ValueError(f"unknown suite {suite!r}; known: {sorted(SUITES)}")
-    resolve_policy(policy_spec)  # a bad spec fails here, not once per episode
+    resolve_policy(policy_spec, policy_kwargs)  # a bad spec fails here, not once per episode
     env_id, kwargs = resolve_env(policy_spec, env_id, env_kwargs)
     if max_steps is None:
         import gymnasium as gym
 
         max_steps = gym.spec(env_id).max_episode_steps
-    return _Run(policy_spec, suite, episodes, seed, min(workers, episodes), max_steps, env_id, kwargs)
+    return _Run(
+        policy_spec,
+        suite,
+        episodes,
+        seed,
+        min(workers, episodes),
+        max_steps,
+        env_id,
+        kwargs,
+        dict(policy_kwargs or {}),
+    )
 
 
 def _episode_jobs(run: _Run, video_path: Path | None) -> list[dict[str, Any]]:
@@ -284,6 +300,7 @@ def _episode_jobs(run: _Run, video_path: Path | None) -> list[dict[str, Any]]:
             "max_steps": run.max_steps,
             "env_kwargs": dict(run.env_kwargs or {}),
             "env_id": run.env_id,
+            "policy_kwargs": dict(run.policy_kwargs),
         }
         for i in range(run.episodes)
     ]
@@ -355,6 +372,7 @@ def _results_document(run: _Run, light_records: list[dict[str, Any]], total_wall
         "max_steps": run.max_steps,
         "workers": run.workers,
         "env_kwargs": to_jsonable(dict(run.env_kwargs or {})),
+        "policy_kwargs": to_jsonable(run.policy_kwargs),
         "failure_definition": "an episode whose correct_outcome is false (crashes included)",
         **summary,
         "total_wall_time_s": total_wall,

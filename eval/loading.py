@@ -69,8 +69,11 @@ def policy_run_config(spec: str) -> tuple[Path | None, dict[str, Any]]:
     return model_run_config(path) if path is not None else (None, {})
 
 
-def resolve_policy(spec: str) -> Callable[[], Policy]:
+def resolve_policy(spec: str, policy_kwargs: Mapping[str, Any] | None = None) -> Callable[[], Policy]:
     """Check a policy spec and return a factory of fresh policies for it (see :func:`load_policy`).
+
+    ``policy_kwargs`` are keyword arguments of a ``"module:attribute"`` spec's class or factory
+    (``hexdoor eval --policy-kwargs``); other specs take none.
 
     Cheap and free of side effects: it imports the named module (not torch) and finds a
     saved model's file, but builds no policy, so :func:`eval.harness.evaluate` can reject a bad spec
@@ -81,6 +84,11 @@ def resolve_policy(spec: str) -> Callable[[], Policy]:
         FileNotFoundError: a ``.zip`` path that does not exist.
         ImportError: the expert (or the named module) cannot be imported.
     """
+    kwargs = dict(policy_kwargs or {})
+    if kwargs and (":" not in spec or _model_path(spec) is not None):
+        raise ValueError(
+            f"policy keyword arguments {sorted(kwargs)} apply to a 'module:attribute' policy, not {spec!r}"
+        )
     if spec == "expert":
         # Imported by name: the expert is optional here and mypy need not follow it.
         try:
@@ -110,7 +118,7 @@ def resolve_policy(spec: str) -> Callable[[], Policy]:
         factory = getattr(importlib.import_module(module_name), attr, None)
         if factory is None or not callable(factory):
             raise ValueError(f"{spec!r}: {module_name} has no callable {attr!r}")
-        return lambda: _checked(factory(), spec)
+        return lambda: _checked(factory(**kwargs), spec)
     raise ValueError(
         f"unknown policy {spec!r}: use 'expert', 'scripted', a saved SB3 model (.zip) or 'module:Class'"
     )
@@ -167,8 +175,8 @@ def resolve_env(
     return env_id, kwargs
 
 
-def load_policy(spec: str) -> Policy:
-    """A fresh policy from a spec.
+def load_policy(spec: str, policy_kwargs: Mapping[str, Any] | None = None) -> Policy:
+    """A fresh policy from a spec (``policy_kwargs``: see :func:`resolve_policy`).
 
     Args:
         spec: ``"expert"`` (:class:`policies.expert.ExpertPolicy`), ``"scripted"``
@@ -177,14 +185,15 @@ def load_policy(spec: str) -> Policy:
             ``model.zip``) wrapped in :class:`SB3PolicyAdapter` (a ``--residual``
             run's, per its ``config.yml``: in :class:`train.residual.ResidualPolicy`), or
             ``"package.module:attribute"`` where the attribute is a class or a
-            zero-argument factory returning a policy.
+            factory returning a policy, called with ``policy_kwargs``.
+        policy_kwargs: keyword arguments of a ``"module:attribute"`` spec (none for the others).
 
     Raises:
         ValueError: an unknown spec, or an object without the policy interface.
         FileNotFoundError: a ``.zip`` path that does not exist.
         ImportError: the expert (or the named module) cannot be imported.
     """
-    return resolve_policy(spec)()
+    return resolve_policy(spec, policy_kwargs)()
 
 
 def _checked(policy: Any, spec: str) -> Policy:

@@ -171,7 +171,8 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
     :meth:`declare_blocked`, or under ``stop_action`` with the action's stop component).
     ``info["correct_outcome"]`` is true for success on an openable door and for
     ``blocked`` on a locked one.  Truncation comes from
-    ``max_episode_steps`` in ``register()`` (15000 steps = 300 s; the expert needs 130-240 s).
+    ``max_episode_steps`` in ``register()`` (15000 steps = 300 s; the expert's times are in
+    ``docs/results.md``).
 
     ## Arguments
     | argument | default | meaning |
@@ -190,8 +191,15 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
     | geometry | DEFAULT_GEOMETRY | robot dimensions |
     | stop_action | False | a 7th action component, the safe stop (see Action Space) |
 
+    ## MuJoCo objects
+    ``env.unwrapped.model`` (``mujoco.MjModel``), ``env.unwrapped.data`` (``mujoco.MjData``) and
+    ``env.unwrapped.dt`` (s per step) as in Gymnasium's MuJoCo envs, read-only.  A reset that
+    draws a door of other dimensions compiles another model, so ``model`` and ``data`` may be
+    new objects after each ``reset``: read them again rather than keeping them.
+
     ## Version History
     - v0: first release.
+    - v0, addition: ``model``, ``data`` and ``dt`` properties.
     - v0, addition: ``stop_action`` (default off, so the 6-D action and every episode are unchanged).
     """
 
@@ -440,6 +448,21 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
         if self._viewer is not None:
             self._viewer.close()
             self._viewer = None
+
+    @property
+    def model(self) -> mujoco.MjModel:
+        """The current scene's ``MjModel`` (a new object when a reset compiles another door)."""
+        return self._physics().model
+
+    @property
+    def data(self) -> mujoco.MjData:
+        """The current scene's ``MjData`` (a new object when a reset compiles another door)."""
+        return self._physics().data
+
+    @property
+    def dt(self) -> float:
+        """Simulated seconds per ``step`` (``frame_skip`` control periods)."""
+        return float(self.frame_skip * self.controller.dt)
 
     # ------------------------------------------------------------------
     # Internals

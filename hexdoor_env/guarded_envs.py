@@ -18,8 +18,8 @@ Registered ids (:func:`register_guarded_envs`):
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
-from dataclasses import dataclass
+from collections.abc import Generator, Mapping
+from dataclasses import replace
 from typing import Any
 
 import gymnasium as gym
@@ -28,9 +28,18 @@ from gymnasium import spaces
 from gymnasium.utils import EzPickle
 from numpy.typing import NDArray
 
-from hexdoor_env.door_env import OBSERVATION_SIZE, OBSERVATION_SLICES, observed_rotation
-from hexdoor_env.frames import rotation_vector
+from hexdoor_env.door_env import OBSERVATION_SIZE, OBSERVATION_SLICES
 from hexdoor_env.geometry import DEFAULT_GEOMETRY
+from hexdoor_env.guarded_moves import (
+    ARRIVE_TOLERANCE,
+    HOLD_SPEED,
+    MOVE_OUTCOMES,
+    GuardedMove,
+    GuardedMoveController,
+    MoveResult,
+    SearchMemory,
+    allowed_distance,
+)
 from hexdoor_env.phase_envs import (
     LOCATE_DOOR_STEPS,
     LOCATE_HANDLE_STEPS,
@@ -46,11 +55,13 @@ __all__ = [
     "GUARDED_LOCATE_DOOR_ID",
     "GUARDED_LOCATE_HANDLE_ID",
     "MOVE_OUTCOMES",
+    "SEARCH_BOXES",
     "SPEEDS",
     "TOUCH_DIRECTIONS",
     "GuardedMove",
     "GuardedMoveEnv",
     "MoveResult",
+    "decode_action",
     "register_guarded_envs",
 ]
 
@@ -77,47 +88,24 @@ DISTANCES = (0.01, 0.02, 0.05, 0.1, 0.2, 0.4, 0.8, 1.6)
 SPEEDS = (0.03, 0.08)
 #: Directions of the discrete action that move at the touch speed (the others at the search speed).
 TOUCH_DIRECTIONS = ("down", "forward")
-#: How a move ended: at its distance, on a force pulse, without progress (the workspace edge or
-#: a push that does not move), or because the inner episode ended.
-MOVE_OUTCOMES = ("arrived", "pulse", "stalled", "episode_end")
+
+#: m, the search box of each task: the body's position relative to its start, per odometry axis
+#: (x_low, x_high, y_low, y_high, z_low, z_high).  A move is cut where it would leave the box.
+#: ``locate_handle``: sideways past the farthest handle the env places (1.5 m) with a margin,
+#: within 0.15 m of the start height (the tool works across the 0.99-1.03 m handle band), up to
+#: 0.15 m back from the start (the door is 0.10-0.13 m in front).  ``locate_door``: 0.6 m to
+#: either side and 0.3 m up or down (the three touches need 0.2 m between them), up to 0.4 m
+#: back.  Neither box cuts a move of the scripted searches.
+SEARCH_BOXES: dict[str, tuple[float, float, float, float, float, float]] = {
+    "locate_handle": (-1.7, 1.7, -0.15, 0.15, -0.4, 0.15),
+    "locate_door": (-0.6, 0.6, -0.3, 0.3, -1.6, 0.4),
+}
 
 #: m, handle distance from the tool of an easy start (:meth:`GuardedMoveEnv.set_easy_start_prob`).
 EASY_HANDLE_DISTANCE = (0.2, 0.6)
 
 _MIN_DISTANCE = 0.005  # m, shortest move of the continuous action
 _MIN_SPEED, _MAX_SPEED = 0.02, 0.10  # m/s, speeds of the continuous action (0.10: a full-scale action)
-_POSITION_GAIN = 3.0  # 1/s, P gain towards the move's end point and onto its line (the expert's)
-_ROTATION_GAIN = 2.0  # 1/s, P gain holding the start orientation (the expert's)
-_ARRIVE_TOLERANCE = 0.004  # m, the expert's position_tolerance
-_SETTLED_STEPS = 4  # steps all feet stand before a single pulse step counts (the expert's rule)
-_CONFIRM_STEPS = 60  # most steps a weak pulse felt mid-swing is held for (the expert's confirm_steps)
-_STRONG_FACTOR = 2.5  # a single step above this multiple of the threshold counts at once
-_STALL_STEPS = 50  # steps (1 s) ...
-_STALL_PROGRESS = 0.003  # m ... with less progress than this along the move: stalled
-_RELEASE_SPEED = 0.01  # m/s, backing off after a pulse until the contact is light
-_RELEASE_MAX = 0.01  # m, farthest back-off of the release
-_RELEASE_STEPS = 75  # most steps (1.5 s) of the release
-_MOVE_TIME_MARGIN = 5.0  # s, a move ends stalled after distance / speed + this
-
-
-@dataclass(frozen=True)
-class GuardedMove:
-    """One guarded move: ``distance`` (m) along ``direction`` (odometry, unit) at ``speed`` (m/s)."""
-
-    direction: FloatArray
-    distance: float
-    speed: float
-
-
-@dataclass(frozen=True)
-class MoveResult:
-    """What one guarded move did (sensor-side quantities only)."""
-
-    outcome: str  # one of MOVE_OUTCOMES
-    travelled: float  # m along the direction
-    steps: int  # 50 Hz steps it took
-    contact_force: FloatArray  # N, bias-free wrench force at the pulse (RCS), zeros without one
-    contact_tip: FloatArray  # m, tool tip (odometry) at the pulse, the end point without one
 
 
 class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
@@ -141,6 +129,12 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
     - ``stalled``: less than 3 mm of progress in 1 s, or ``distance / speed + 5 s`` elapsed;
     - ``episode_end``: the inner episode ended (success, ``force_limit``, ...) or its horizon
       of simulated time ran out.
+
+    A move that would take the body out of the task's *search box* (``search_box``: a box about
+    the body's start, ``SEARCH_BOXES``) is cut at the box's face; ``info["move_clipped"]`` says
+    so, and a move that cannot go any farther holds still for ``settle_steps``.  The box keeps a
+    search where the paper keeps it (the tool at the handle band, near the door), so a move
+    away from the door costs seconds, not tens of seconds.
 
     After ``arrived``, ``pulse`` and ``stalled`` the body holds still for ``settle_steps`` steps,
     so a pose reached at the end of a move (the turning pose on the lever) can be scored.  At
@@ -204,6 +198,7 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
     | touch_force | 3.5 | N, least pulse threshold (the expert's) |
     | guard_force | 30.0 | N, contact force that ends any move |
     | max_distance | 1.6 | m, longest move of the continuous action |
+    | search_box | ``SEARCH_BOXES[task]`` | m, (x_lo, x_hi, y_lo, y_hi, z_lo, z_hi) about the start |
     | w_time | 0.1 | reward per simulated second (a cost) |
     | horizon_steps | inner's | 50 Hz steps of simulated time before truncation (12000 / 4000) |
     | base_observation | True | include the 49-float 50 Hz observation (False: only its tared wrench) |
@@ -217,28 +212,16 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
 
     # Per-episode state (set by _clear_episode).
     _obs: FloatArray
-    _rot0: FloatArray
-    _bias: FloatArray
-    _threshold: float
-    _contacts: list[tuple[FloatArray, FloatArray]]  # (tip, force), newest last
-    _last_move: FloatArray
-    _since_contact: float
-    _tip_min: FloatArray
-    _tip_max: FloatArray
+    _start_position: FloatArray
     _inner_steps: int
     _sim_time: float
     _sim_time0: float
-    _steps_since_landing: int
-    _inner_touch_event: bool
     _terminated: bool
     _truncated: bool
     _done: bool
-    _hold_target: FloatArray
     _last_info: dict[str, Any]
     _sums: dict[str, float]
-    _decisions: int
     _easy_start: bool = False
-    _touches_at_move_start: int = 0
 
     def __init__(
         self,
@@ -253,6 +236,7 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
         w_time: float = 0.1,
         horizon_steps: int | None = None,
         base_observation: bool = True,
+        search_box: tuple[float, float, float, float, float, float] | str | None = "default",
         render_mode: str | None = None,
         **inner_kwargs: Any,
     ) -> None:
@@ -268,6 +252,7 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
             w_time=w_time,
             horizon_steps=horizon_steps,
             base_observation=base_observation,
+            search_box=search_box,
             render_mode=render_mode,
             **inner_kwargs,
         )
@@ -290,6 +275,7 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
             raise ValueError(f"guard_force={guard_force!r} N must be > touch_force ({touch_force!r} N)")
         if not (math.isfinite(max_distance) and _MIN_DISTANCE < max_distance <= 3.0):
             raise ValueError(f"max_distance={max_distance!r} m must be in ({_MIN_DISTANCE}, 3.0] m")
+        self.search_box = _checked_box(task, search_box)
         horizon = default_horizon if horizon_steps is None else int(horizon_steps)
         if horizon < 1:
             raise ValueError(f"horizon_steps={horizon_steps!r} must be >= 1")
@@ -324,6 +310,16 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
         size = sum(self.observation_structure.values())
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(size,), dtype=np.float64)
         self._reward_names = (*self.inner._reward_names(), "reward_time")
+        md = self.inner.controller.body.params
+        self.moves = GuardedMoveController(
+            geometry=self.geometry,
+            max_speed=md.max_speed,
+            max_turn_rate=md.max_turn_rate,
+            step_dt=float(self.inner.frame_skip * self.inner.controller.dt),
+            guard_force=self.guard_force,
+            touch_count=self._touch_count if task == "locate_door" else None,
+        )
+        self.memory = SearchMemory(self.contact_history)
         self._clear_episode()
 
     # ------------------------------------------------------------------
@@ -340,15 +336,18 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
         self._easy_start = easy
         self._obs = obs
         self._sim_time0 = float(info["sim_time"])
-        self._rot0 = observed_rotation(obs)
-        self._track_tip()
-        obs, info = self._tare(obs, info)
+        self.moves.start(obs, threshold=self.touch_force)
+        self._start_position = self.moves.position()
+        self.memory.track(self.moves.tip())
         self._last_info = info
+        self._tare()
         if self._easy_start:
             self._easy_approach()
             info = self._last_info
             self._inner_steps = 0  # the horizon counts from the first decision
-        info = self._decision_info(info, MoveResult("arrived", 0.0, 0, np.zeros(3), self._tip()), 0.0)
+        info = self._decision_info(
+            info, MoveResult("arrived", 0.0, 0, np.zeros(3), self.moves.tip(), self.moves.position()), 0.0
+        )
         if self._done:  # an easy start's approach ended the episode (a fall, ...): the task's own start
             prob, self.easy_start_prob = self.easy_start_prob, 0.0
             try:
@@ -362,11 +361,11 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
 
         ``locate_handle`` only.  An easy start puts the handle ``EASY_HANDLE_DISTANCE`` away
         (0.2-0.6 m) and, before the first decision, runs two moves for the policy: forward until
-        the door is touched, then 2 cm back into the door-lever gap (they are in the observation's
-        move and contact history and in the episode's time).  One sweep the right way and one drop
-        then take the turning pose.  It changes the start state only, never the physics, the
-        rewards or success; ``info["easy_start"]`` says which start an episode had.  Evaluation
-        uses 0 (the default): the task's own start.
+        the door is touched, then 2 cm back into the door-lever gap (they are in the
+        observation's move and contact history and in the episode's time).  One sweep the
+        right way and one drop then take the turning pose.  It changes the start state only,
+        never the physics, the rewards or success; ``info["easy_start"]`` says which start an
+        episode had.  Evaluation uses 0 (the default): the task's own start.
         """
         if self.task != "locate_handle":
             raise ValueError(f"easy starts exist for task 'locate_handle' only, not {self.task!r}")
@@ -391,34 +390,7 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
 
     def decode_action(self, action: Any) -> GuardedMove:
         """The :class:`GuardedMove` of an action of :attr:`action_space` (clear errors for bad input)."""
-        arr = np.asarray(action)
-        if self.action_mode == "discrete":
-            shape = self.action_space.shape
-            if arr.shape != shape:
-                raise ValueError(f"action shape {arr.shape} does not match the action space's {shape}")
-            if not np.all(np.isfinite(arr.astype(np.float64))):
-                raise ValueError(f"action {arr.tolist()} has a non-finite component")
-            idx = arr.astype(np.int64)
-            nvec = np.asarray(self.action_space.nvec)  # type: ignore[attr-defined]
-            if not np.array_equal(idx, arr) or np.any(idx < 0) or np.any(idx >= nvec):
-                raise ValueError(
-                    f"action {arr.tolist()} must be integers with 0 <= a[i] < {nvec.tolist()} "
-                    "(direction, distance)"
-                )
-            speed = SPEEDS[0] if DIRECTION_NAMES[idx[0]] in TOUCH_DIRECTIONS else SPEEDS[1]
-            return GuardedMove(DIRECTIONS[idx[0]].copy(), DISTANCES[idx[1]], speed)
-        arr = arr.astype(np.float64)
-        if arr.shape != (5,):
-            raise ValueError(f"action shape {arr.shape} does not match the action space's (5,)")
-        if not np.all(np.isfinite(arr)):
-            raise ValueError(f"action {arr.tolist()} has a non-finite component")
-        a = np.clip(arr, -1.0, 1.0)
-        log_lo, log_hi = math.log(_MIN_DISTANCE), math.log(self.max_distance)
-        distance = math.exp(log_lo + 0.5 * (a[3] + 1.0) * (log_hi - log_lo))
-        speed = _MIN_SPEED + 0.5 * (a[4] + 1.0) * (_MAX_SPEED - _MIN_SPEED)
-        norm = float(np.linalg.norm(a[:3]))
-        direction = a[:3] / norm if norm > 1e-6 else np.zeros(3)
-        return GuardedMove(direction, distance, speed)
+        return decode_action(action, self.action_mode, self.max_distance)
 
     def render(self) -> Any:
         """The inner env's frame."""
@@ -458,7 +430,12 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
             inner.handle_distance = saved
 
     def _easy_approach(self) -> None:
-        """An easy start's two moves before the first decision: touch the door, back 2 cm into the gap."""
+        """An easy start's two moves before the first decision: touch the door, back 2 cm into the gap.
+
+        Both are needed: a sweep that starts at the touch (the tool lightly against the door)
+        ends at once on the door's friction or its drop misses the lever (8 of 8 such seeds
+        measured), so an easy start that stopped at the touch would teach nothing.
+        """
         forward = GuardedMove(DIRECTIONS[4].copy(), 0.2, SPEEDS[0])
         back = GuardedMove(DIRECTIONS[5].copy(), 0.02, SPEEDS[1])
         for move in (forward, back):
@@ -483,20 +460,27 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
         t0 = self._sim_time
         sums = dict.fromkeys(self._reward_names, 0.0)
         self._sums = sums
-        if np.linalg.norm(move.direction) < 1e-9:
-            result = self._hold_result(self.settle_steps)
+        offset = self.moves.position() - self._start_position
+        allowed = allowed_distance(self.search_box, offset, move.direction, move.distance)
+        clipped = allowed < move.distance
+        if np.linalg.norm(move.direction) < 1e-9 or allowed < ARRIVE_TOLERANCE:
+            target = self.moves.position()
+            self._drive(self.moves.hold(target, self.settle_steps, HOLD_SPEED))
+            self.moves.hold_target = target
+            result = MoveResult("arrived", 0.0, self.settle_steps, np.zeros(3), self.moves.tip(), target)
         else:
-            result = self._execute(move)
+            cut = replace(move, distance=allowed)
+            finished, value = self._drive(self.moves.move(cut))
+            result = value if finished else self.moves.ended_result(cut)
             if not self._ended():
-                self._hold(self._hold_target, self.settle_steps, move.speed)
+                self._drive(self.moves.hold(self.moves.hold_target, self.settle_steps, move.speed))
         if self._ended() and result.outcome != "episode_end":
-            result = MoveResult(
-                "episode_end", result.travelled, result.steps, result.contact_force, result.contact_tip
-            )
-        self._record(move, result)
+            result = replace(result, outcome="episode_end")
+        self.memory.record(move, result)
         seconds = self._sim_time - t0
         sums["reward_time"] = -self.w_time * seconds
         info = self._decision_info(self._last_info, result, seconds)
+        info["move_clipped"] = bool(clipped)
         info.update(sums)
         reward = float(sum(sums.values()))
         terminated = self._terminated
@@ -504,151 +488,20 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
         self._done = terminated or truncated
         return self._observation(), reward, terminated, truncated, info
 
-    def _execute(self, move: GuardedMove) -> MoveResult:
-        start = self._position()
-        end = start + move.distance * move.direction
-        self._hold_target = end
-        threshold = self._threshold
-        d_rcs = self._rot0.T @ move.direction  # the body keeps the start orientation
-        budget = round((move.distance / move.speed + _MOVE_TIME_MARGIN) / self._step_dt)
-        pulses = 0
-        self._inner_touch_event = False
-        self._touches_at_move_start = self._touch_count()
-        history: list[float] = []
-        steps = 0
-        start_force = self._force()
-        start_magnitude = float(np.linalg.norm(start_force))
-        # A pulse is a rise of the force against the motion: a move that starts pressed against
-        # a contact (a drop beside the neck the sweep met) does not end on that contact's friction.
-        against_at_start = max(0.0, -float(start_force @ d_rcs))
-        while not self._ended():
-            force = self._force()
-            against = -float(force @ d_rcs) - against_at_start
-            # A contact force this much stronger than at the start ends the move, whatever its
-            # direction (the force of a contact the move backs away from does not).
-            strong = float(np.linalg.norm(force)) - start_magnitude > self.guard_force
-            pulses = pulses + 1 if against > threshold else 0
-            event = self._inner_touch_event
-            if (
-                strong
-                or event
-                or (pulses >= 1 and self._steps_since_landing >= _SETTLED_STEPS)
-                or against > _STRONG_FACTOR * threshold
-            ):
-                return self._pulse_result(start, move, steps, force, d_rcs, against_at_start)
-            if pulses >= 2:
-                # A weak pulse with a tripod in the air or just down: hold still until the feet have
-                # settled, and believe it only if it is still there (a swing's jolt is gone by then).
-                hit = self._position()
-                for _ in range(_CONFIRM_STEPS):
-                    if self._steps_since_landing >= _SETTLED_STEPS or self._ended():
-                        break
-                    self._inner_step(self._servo(hit, move.speed))
-                    steps += 1
-                force = self._force()
-                if -float(force @ d_rcs) - against_at_start > threshold or self._ended():
-                    return self._pulse_result(start, move, steps, force, d_rcs, against_at_start)
-                pulses = 0
-            position = self._position()
-            if float(np.linalg.norm(end - position)) < _ARRIVE_TOLERANCE:
-                return self._plain_result("arrived", start, move, steps)
-            travelled = float((position - start) @ move.direction)
-            history.append(travelled)
-            if steps >= budget or (
-                len(history) > _STALL_STEPS and travelled - history[-_STALL_STEPS - 1] < _STALL_PROGRESS
-            ):
-                self._hold_target = position
-                return self._plain_result("stalled", start, move, steps)
-            self._inner_step(self._line_servo(start, end, move))
-            steps += 1
-        return self._plain_result("episode_end", start, move, steps)
-
-    def _pulse_result(
-        self,
-        start: FloatArray,
-        move: GuardedMove,
-        steps: int,
-        force: FloatArray,
-        d_rcs: FloatArray,
-        against_at_start: float,
-    ) -> MoveResult:
-        tip = self._tip()
-        travelled = float((self._position() - start) @ move.direction)
-        # Release: a rigid contact held where the pulse was felt presses with 20-35 N (a sweep at
-        # 0.08 m/s against the neck), and its friction would end the next move along it at once.
-        # Back off slowly until the force against the move is below half the threshold (the
-        # tool still at the contact), at most _RELEASE_MAX.
-        hit = self._position()
-        if self.task == "locate_door":
-            # The touch must also be an event of the inner env's detector (its plane estimate):
-            # hold the contact until it has counted it (it waits for the feet to settle).
-            for _ in range(_CONFIRM_STEPS):
-                if self._ended() or self._touch_count() > self._touches_at_move_start:
-                    break
-                self._inner_step(self._servo(hit, move.speed))
-        below = 0
-        for _ in range(_RELEASE_STEPS):
-            if self._ended():
-                break
-            against = -float(self._force() @ d_rcs) - against_at_start
-            below = below + 1 if against < 0.5 * self._threshold else 0
-            backed = float((hit - self._position()) @ move.direction)
-            if below >= 2 or backed >= _RELEASE_MAX:
-                break
-            self._inner_step(self._action(-_RELEASE_SPEED * move.direction))
-        self._hold_target = self._position()
-        return MoveResult("pulse", travelled, steps, force.copy(), tip)
-
-    def _plain_result(self, outcome: str, start: FloatArray, move: GuardedMove, steps: int) -> MoveResult:
-        travelled = float((self._position() - start) @ move.direction)
-        return MoveResult(outcome, travelled, steps, np.zeros(3), self._tip())
-
-    def _hold_result(self, steps: int) -> MoveResult:
-        self._hold_target = self._position()
-        self._hold(self._hold_target, steps, _MIN_SPEED)
-        return MoveResult("arrived", 0.0, steps, np.zeros(3), self._tip())
-
-    def _hold(self, target: FloatArray, steps: int, speed: float) -> None:
-        for _ in range(steps):
-            if self._ended():
-                return
-            self._inner_step(self._servo(target, speed))
-
-    # ------------------------------------------------------------------
-    # Control (the expert's P loops) and the inner env
-    # ------------------------------------------------------------------
-    def _line_servo(self, start: FloatArray, end: FloatArray, move: GuardedMove) -> FloatArray:
-        """Along the line at ``speed``, slowing into the end point; off-line error pulled back."""
-        position = self._position()
-        offset = position - start
-        perpendicular = offset - float(offset @ move.direction) * move.direction
-        remaining = float((end - position) @ move.direction)
-        along = min(move.speed, _POSITION_GAIN * max(remaining, 0.0))
-        velocity = along * move.direction - _POSITION_GAIN * perpendicular
-        if remaining < 0.0:  # overshot: come back
-            velocity = velocity + _POSITION_GAIN * remaining * move.direction
-        return self._action(velocity)
-
-    def _servo(self, target: FloatArray, speed: float) -> FloatArray:
-        velocity = _POSITION_GAIN * (target - self._position())
-        norm = float(np.linalg.norm(velocity))
-        if norm > speed:
-            velocity *= speed / norm
-        return self._action(velocity)
-
-    def _action(self, velocity: FloatArray) -> FloatArray:
-        """The normalised virtual wrench that drives the body at ``velocity`` (odometry), upright."""
-        rot = observed_rotation(self._obs)
-        md = self.inner.controller.body.params
-        action = np.zeros(6)
-        action[:3] = rot.T @ velocity / md.max_speed
-        rel = self._rot0 @ rot.T
-        omega = _ROTATION_GAIN * rotation_vector(rel)
-        action[3:] = rot.T @ omega / md.max_turn_rate
-        return np.clip(action, -1.0, 1.0)
+    def _drive(self, script: Generator[FloatArray, None, Any]) -> tuple[bool, Any]:
+        """Step the inner env with ``script``'s actions: (True, its value), or (False, None) if it ended."""
+        try:
+            action = next(script)
+            while True:
+                if self._ended():
+                    script.close()
+                    return False, None
+                self._inner_step(action)
+                action = script.send(None)
+        except StopIteration as stop:
+            return True, stop.value
 
     def _inner_step(self, action: FloatArray) -> None:
-        touches_before = self._touch_count()
         obs, _, terminated, truncated, info = self.inner.step(action.astype(np.float32))
         self._obs = obs
         self._last_info = info
@@ -656,12 +509,10 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
         self._sim_time = float(info["sim_time"]) - self._sim_time0
         for name in self._reward_names[:-1]:
             self._sums[name] += float(info.get(name, 0.0))
-        feet_down = bool(obs[OBSERVATION_SLICES["gait_phase"]][0] > 0.5)
-        self._steps_since_landing = self._steps_since_landing + 1 if feet_down else 0
-        self._inner_touch_event = self._touch_count() > touches_before
+        self.moves.observe(obs)
         self._terminated = self._terminated or bool(terminated)
         self._truncated = self._truncated or bool(truncated) or self._inner_steps >= self.horizon_steps
-        self._track_tip()
+        self.memory.track(self.moves.tip())
 
     def _touch_count(self) -> int:
         return len(getattr(self.inner, "touch_points", ()))
@@ -669,100 +520,34 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
     def _ended(self) -> bool:
         return self._terminated or self._truncated
 
-    def _tare(self, obs: FloatArray, info: dict[str, Any]) -> tuple[FloatArray, dict[str, Any]]:
-        """The expert's tare: hold still, measure the bias and the noise (see ``ExpertPolicy._tare``)."""
+    def _tare(self) -> None:
+        """The expert's tare (see ``ExpertPolicy._tare``); the inner env's touch level is its floor."""
         self._sums = dict.fromkeys(self._reward_names, 0.0)
-        readings: list[FloatArray] = []
-        noise = 0.0
-        for count in (10, 50):
-            while len(readings) < count and not self._ended():
-                readings.append(self._obs[OBSERVATION_SLICES["ft_wrench"]].copy())
-                self._inner_step(np.zeros(6))  # still, as the expert's tare
-            arr = np.array(readings)
-            self._bias = arr.mean(axis=0)
-            noise = float(arr[:, :3].std(axis=0, ddof=1).max())
-            if 5.0 * noise <= self.touch_force:
-                break
         floor = float(getattr(getattr(self.inner, "detector", None), "force", 0.0))
-        self._threshold = max(self.touch_force, 5.0 * noise, floor)
-        return self._obs, self._last_info
+        self._drive(self.moves.tare(self.touch_force, floor))
 
     # ------------------------------------------------------------------
     # Observation
     # ------------------------------------------------------------------
-    @property
-    def _step_dt(self) -> float:
-        return float(self.inner.frame_skip * self.inner.controller.dt)
-
-    def _position(self) -> FloatArray:
-        return np.asarray(self._obs[OBSERVATION_SLICES["body_position"]], dtype=np.float64).copy()
-
-    def _tip(self) -> FloatArray:
-        return self._position() + observed_rotation(self._obs) @ self.geometry.tool_tip_rcs
-
-    def _force(self) -> FloatArray:
-        return np.asarray(self._obs[OBSERVATION_SLICES["ft_wrench"]][:3] - self._bias[:3], dtype=np.float64)
-
-    def _track_tip(self) -> None:
-        tip = self._tip()
-        self._tip_min = np.minimum(self._tip_min, tip)
-        self._tip_max = np.maximum(self._tip_max, tip)
-
     def _clear_episode(self) -> None:
         self._obs = np.zeros(OBSERVATION_SIZE)
-        self._rot0 = np.eye(3)
-        self._bias = np.zeros(6)
-        self._threshold = self.touch_force
-        self._contacts = []
-        self._last_move = np.zeros(8)
-        self._since_contact = 0.0
-        self._tip_min = np.full(3, np.inf)
-        self._tip_max = np.full(3, -np.inf)
+        self._start_position = np.zeros(3)
+        self.memory.clear()
         self._inner_steps = 0
         self._sim_time = 0.0
         self._sim_time0 = 0.0
-        self._steps_since_landing = 0
-        self._inner_touch_event = False
         self._terminated = False
         self._truncated = False
         self._done = False
-        self._hold_target = np.zeros(3)
         self._last_info = {}
         self._sums = {}
-        self._decisions = 0
-
-    def _record(self, move: GuardedMove, result: MoveResult) -> None:
-        self._decisions += 1
-        outcome = np.zeros(3)
-        if result.outcome in ("arrived", "pulse", "stalled"):
-            outcome[MOVE_OUTCOMES.index(result.outcome)] = 1.0
-        self._last_move = np.concatenate([move.direction, [move.distance, result.travelled], outcome])
-        if result.outcome == "pulse":
-            self._contacts.append((result.contact_tip.copy(), result.contact_force.copy()))
-            self._since_contact = 0.0
-        else:
-            self._since_contact += abs(result.travelled)
 
     def _observation(self) -> FloatArray:
-        tip = self._tip()
-        contacts = np.zeros((self.contact_history, 8))
-        for k, (c_tip, c_force) in enumerate(reversed(self._contacts[-self.contact_history :])):
-            magnitude = float(np.linalg.norm(c_force))
-            unit = c_force / magnitude if magnitude > 0.0 else np.zeros(3)
-            contacts[k] = [*(c_tip - tip), *unit, magnitude / self._threshold, 1.0]
-        explored = np.concatenate([self._tip_min - tip, self._tip_max - tip])
-        base = self._obs if self.base_observation else self._obs[OBSERVATION_SLICES["ft_wrench"]] - self._bias
-        obs = np.concatenate(
-            [
-                np.asarray(base, dtype=np.float64),
-                tip,
-                self._last_move,
-                contacts.ravel(),
-                explored,
-                [self._since_contact, self._sim_time / 100.0],
-            ]
-        )
-        return np.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0)
+        if self.base_observation:
+            base = self._obs
+        else:
+            base = self._obs[OBSERVATION_SLICES["ft_wrench"]] - self.moves.bias
+        return self.memory.observation(base, self.moves.tip(), self.moves.threshold, self._sim_time)
 
     def _decision_info(self, info: Mapping[str, Any], result: MoveResult, seconds: float) -> dict[str, Any]:
         out = dict(info)
@@ -772,14 +557,72 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
             move_outcome=result.outcome,
             move_travelled=float(result.travelled),
             move_steps=int(result.steps),
-            contact_events=len(self._contacts),
-            decisions=self._decisions,
-            touch_threshold=float(self._threshold),
+            contact_events=len(self.memory.contacts),
+            decisions=self.memory.decisions,
+            touch_threshold=float(self.moves.threshold),
             easy_start=bool(self._easy_start),
         )
         for name in self._reward_names:
             out.setdefault(name, 0.0)
         return out
+
+
+def decode_action(action: Any, action_mode: str, max_distance: float) -> GuardedMove:
+    """The :class:`GuardedMove` of an action of the guarded envs' ``action_mode`` space.
+
+    Raises:
+        ValueError: a wrong shape, a non-finite component or an index out of range (named).
+    """
+    arr = np.asarray(action)
+    if action_mode == "discrete":
+        shape = (2,)
+        if arr.shape != shape:
+            raise ValueError(f"action shape {arr.shape} does not match the action space's {shape}")
+        if not np.all(np.isfinite(arr.astype(np.float64))):
+            raise ValueError(f"action {arr.tolist()} has a non-finite component")
+        idx = arr.astype(np.int64)
+        nvec = np.array([len(DIRECTIONS), len(DISTANCES)])
+        if not np.array_equal(idx, arr) or np.any(idx < 0) or np.any(idx >= nvec):
+            raise ValueError(
+                f"action {arr.tolist()} must be integers with 0 <= a[i] < {nvec.tolist()} "
+                "(direction, distance)"
+            )
+        speed = SPEEDS[0] if DIRECTION_NAMES[idx[0]] in TOUCH_DIRECTIONS else SPEEDS[1]
+        return GuardedMove(DIRECTIONS[idx[0]].copy(), DISTANCES[idx[1]], speed)
+    arr = arr.astype(np.float64)
+    if arr.shape != (5,):
+        raise ValueError(f"action shape {arr.shape} does not match the action space's (5,)")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"action {arr.tolist()} has a non-finite component")
+    a = np.clip(arr, -1.0, 1.0)
+    log_lo, log_hi = math.log(_MIN_DISTANCE), math.log(max_distance)
+    distance = math.exp(log_lo + 0.5 * (a[3] + 1.0) * (log_hi - log_lo))
+    speed = _MIN_SPEED + 0.5 * (a[4] + 1.0) * (_MAX_SPEED - _MIN_SPEED)
+    norm = float(np.linalg.norm(a[:3]))
+    direction = a[:3] / norm if norm > 1e-6 else np.zeros(3)
+    return GuardedMove(direction, distance, speed)
+
+
+def _checked_box(
+    task: str, box: tuple[float, float, float, float, float, float] | str | None
+) -> tuple[float, ...] | None:
+    """The validated search box (``"default"``: the task's ``SEARCH_BOXES`` entry)."""
+    if box is None:
+        return None
+    if isinstance(box, str):
+        if box != "default":
+            raise ValueError(f"search_box={box!r} must be 'default', None or 6 numbers (m)")
+        return SEARCH_BOXES[task]
+    values = tuple(float(v) for v in box)
+    if len(values) != 6 or not all(math.isfinite(v) for v in values):
+        raise ValueError(
+            f"search_box={box!r} must be 6 finite numbers (x_lo, x_hi, y_lo, y_hi, z_lo, z_hi), m"
+        )
+    for axis, name in enumerate("xyz"):
+        lo, hi = values[2 * axis], values[2 * axis + 1]
+        if not lo <= 0.0 <= hi:
+            raise ValueError(f"search_box {name} range ({lo}, {hi}) m must contain the start (0)")
+    return values
 
 
 def register_guarded_envs() -> None:

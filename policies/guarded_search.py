@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 from hexdoor_env.door_env import OBSERVATION_SIZE
 from hexdoor_env.guarded_envs import DIRECTION_NAMES, DISTANCES, MOVE_OUTCOMES
 
-__all__ = ["GuardedSearchPolicy"]
+__all__ = ["GuardedSearchPolicy", "door_search", "door_search_compact", "handle_search_compact"]
 
 
 def _move(direction: str, distance: float) -> NDArray[np.int64]:
@@ -150,3 +150,21 @@ class GuardedSearchPolicy:
             return _move("left", 0.2) if self._touches == 1 else _move("down", 0.2)
         self.phase = "touch"
         return _move("forward", 0.4)
+
+
+# Zero-argument factories for ``hexdoor eval --policy`` and ``hexdoor demos --policy``
+# (``policies.guarded_search:door_search``); "compact" reads the observation of an env made with
+# ``base_observation=False``.
+def door_search() -> GuardedSearchPolicy:
+    """The scripted door-plane search on ``HexDoorLocateDoorGuarded-v0``."""
+    return GuardedSearchPolicy("locate_door")
+
+
+def door_search_compact() -> GuardedSearchPolicy:
+    """The scripted door-plane search on ``HexDoorLocateDoorGuarded-v0`` with ``base_observation=False``."""
+    return GuardedSearchPolicy("locate_door", base_observation=False)
+
+
+def handle_search_compact() -> GuardedSearchPolicy:
+    """The scripted handle search on ``HexDoorLocateHandleGuarded-v0`` with ``base_observation=False``."""
+    return GuardedSearchPolicy("locate_handle", base_observation=False)

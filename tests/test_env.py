@@ -121,6 +121,25 @@ def test_scenario_in_info_and_pinning() -> None:
         env.reset(options={"scenaro": {}})
 
 
+def test_model_data_and_dt_as_in_gymnasium_mujoco_envs() -> None:
+    import mujoco
+
+    env = make()
+    with pytest.raises(RuntimeError, match="reset"):
+        _ = env.model
+    env.reset(seed=0, options={"scenario": {"door_width": 1.0}})
+    assert isinstance(env.model, mujoco.MjModel) and isinstance(env.data, mujoco.MjData)
+    assert env.dt == pytest.approx(0.02)  # 20 control periods of 1 ms
+    t0 = env.data.time
+    env.step(np.zeros(6, dtype=np.float32))
+    assert env.data.time == pytest.approx(t0 + env.dt)
+    narrow = env.model
+    env.reset(seed=0, options={"scenario": {"door_width": 1.6}})  # another door compiles another model
+    assert env.model is not narrow and env.model.nbody == narrow.nbody
+    with pytest.raises(AttributeError):
+        env.model = narrow  # type: ignore[misc]
+
+
 @pytest.mark.parametrize(
     "bad", [np.full(6, np.nan), np.array([0, 0, np.inf, 0, 0, 0]), np.zeros(5), np.zeros((2, 6))]
 )

@@ -16,6 +16,7 @@ from hexdoor_env.guarded_envs import (
     DISTANCES,
     GUARDED_LOCATE_DOOR_ID,
     GUARDED_LOCATE_HANDLE_ID,
+    SEARCH_BOXES,
 )
 from policies.guarded_search import GuardedSearchPolicy
 
@@ -152,6 +153,32 @@ def test_bad_constructor_arguments_name_the_value() -> None:
         gym.make(GUARDED_LOCATE_HANDLE_ID, action_mode="grid")
     with pytest.raises(ValueError, match=r"max_distance=5\.0"):
         gym.make(GUARDED_LOCATE_HANDLE_ID, max_distance=5.0)
+
+
+def test_a_move_is_cut_where_it_would_leave_the_search_box() -> None:
+    env = gym.make(GUARDED_LOCATE_HANDLE_ID)
+    env.reset(seed=NEAR_HANDLE_SEED)
+    _, _, _, _, info = env.step(_action("up", 1.6))
+    y_high = SEARCH_BOXES["locate_handle"][3]
+    assert info["move_clipped"] and y_high - 0.01 < info["move_travelled"] <= y_high + 0.005
+    assert info["decision_sim_time"] < 4.0  # 0.15 m at 0.08 m/s and the settle, not 1.6 m
+    _, _, _, _, info = env.step(_action("up", 0.2))  # at the face: holds still
+    assert info["move_clipped"] and abs(info["move_travelled"]) < 0.005 and info["move_outcome"] == "arrived"
+    _, _, _, _, info = env.step(_action("down", 0.1))  # back inside: a plain move
+    assert not info["move_clipped"] and info["move_outcome"] == "arrived"
+    env.close()
+    for box, clipped, travelled in (((-1.0, 1.0, -0.1, 0.05, -0.4, 0.1), True, 0.05), (None, False, 0.1)):
+        other = gym.make(GUARDED_LOCATE_HANDLE_ID, search_box=box)
+        other.reset(seed=NEAR_HANDLE_SEED)
+        _, _, _, _, info = other.step(_action("up", 0.1))
+        assert info["move_clipped"] == clipped and abs(info["move_travelled"] - travelled) < 0.006
+        other.close()
+    with pytest.raises(ValueError, match="6 finite numbers"):
+        gym.make(GUARDED_LOCATE_HANDLE_ID, search_box=(0.0, 1.0))
+    with pytest.raises(ValueError, match=r"y range \(0\.1, 0\.2\) m must contain the start"):
+        gym.make(GUARDED_LOCATE_HANDLE_ID, search_box=(-1.0, 1.0, 0.1, 0.2, -1.0, 1.0))
+    with pytest.raises(ValueError, match="search_box='big'"):
+        gym.make(GUARDED_LOCATE_HANDLE_ID, search_box="big")
 
 
 def test_an_easy_start_is_in_the_gap_and_a_sweep_and_a_drop_take_the_pose() -> None:
