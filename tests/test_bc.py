@@ -169,3 +169,31 @@ def test_init_from_bc_runs_ppo_with_the_critic_warmup(bc_run, tmp_path):
     bc_params = dict(bc.policy.named_parameters())
     critic = [name for name in tuned_params if name not in bc_actor]
     assert critic and any(not torch.equal(bc_params[n], tuned_params[n]) for n in critic)
+
+
+def test_bc_of_a_decision_level_search_clones_its_discrete_moves(tmp_path):
+    """A guarded-env dataset (MultiDiscrete moves, recorded with base_observation=False) clones into PPO."""
+    from stable_baselines3 import PPO
+
+    from train.bc import BCConfig, train_bc
+    from train.demos import record_demos
+
+    env_id, dataset_id = "HexDoorLocateHandleGuarded-v0", "hexdoor/test-guarded/scripted-v0"
+    record_demos(
+        env_id, "paper", 1, 7001, 1, tmp_path / "ds", policy="policies.guarded_search:handle_search_compact",
+        dataset_id=dataset_id, env_kwargs={"base_observation": False, "contact_history": 2}, progress=False,
+    )  # fmt: skip
+    result = train_bc(
+        BCConfig(
+            env_id=env_id, dataset_id=dataset_id, datasets_path=tmp_path / "ds", log_folder=tmp_path / "logs",
+            epochs=30, batch_size=4, lr=3e-3, verbose=0,
+        )
+    )  # fmt: skip
+    assert result.losses[-1] < result.losses[0]
+    assert 0.0 <= result.action_mse[-1] <= result.action_mse[0] <= 1.0  # share of moves cloned wrong
+    config = yaml.safe_load((result.run_dir / "config.yml").read_text())
+    assert config["env_kwargs"] == {"base_observation": False, "contact_history": 2}
+    model = PPO.load(str(result.model_path), device="cpu")
+    assert model.observation_space.shape == (6 + 3 + 8 + 16 + 6 + 2,)
+    action, _ = model.predict(np.zeros((1, 41)), deterministic=True)
+    assert action.shape == (1, 2)

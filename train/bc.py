@@ -34,7 +34,9 @@ Each run writes ``logs/bc/<env>_<n>/``: ``best_model.zip`` (the model after the 
 ``PPO.load`` / ``SAC.load`` read it, ``hexdoor eval --policy`` runs it), ``vecnormalize.pkl``,
 ``config.yml`` (env id, dataset id, the BC settings and the target's hyperparameters),
 ``command.txt`` and ``bc_loss.csv`` (epoch, mean loss, mean squared error of the
-deterministic action, wall time).
+deterministic action, wall time; for a discrete action space, such as the decision-level
+envs' ``MultiDiscrete``, the error column is the share of samples whose most likely action
+differs from the dataset's, and the NLL is that of the categorical heads).
 """
 
 from __future__ import annotations
@@ -188,9 +190,16 @@ def _loss_fn(model: Any, target: str) -> Any:
     if target == "ppo":
         policy = model.policy
 
+        discrete = not isinstance(model.action_space, gym.spaces.Box)
+
         def ppo_loss(obs: torch.Tensor, act: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
             dist = policy.get_distribution(obs)
             nll = -dist.log_prob(act).mean()
+            if discrete:  # the share of samples whose most likely action is not the dataset's
+                mode = dist.mode().reshape(act.shape).to(act.dtype)
+                return nll, (mode != act).any(dim=-1).to(act.dtype).mean() if act.dim() > 1 else (
+                    mode != act
+                ).to(act.dtype).mean()
             mean = dist.distribution.mean
             return nll, ((mean.clamp(-1.0, 1.0) - act) ** 2).mean()
 
@@ -258,7 +267,9 @@ def train_bc(config: BCConfig) -> BCResult:
     if config.env_id not in gym.registry:
         raise ValueError(f"unknown env id {config.env_id!r}")
     dataset = load_demo_dataset(config.dataset_id, config.datasets_path)
-    env = gym.make(config.env_id)
+    # The env as the dataset was recorded on it (a decision-level env's base_observation, ...).
+    recorded_kwargs = dict((dataset.storage.metadata.get("hexdoor") or {}).get("env_kwargs") or {})
+    env = gym.make(config.env_id, **recorded_kwargs)
     try:
         check_dataset_env(dataset, config.dataset_id, config.env_id, env)
         entry = load_hyperparams(config.target, config.env_id, config.hyperparams)
