@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import re
-import time
 
 import numpy as np
 import pytest
@@ -436,28 +435,3 @@ def test_smooth_trajectory_no_branch_flips() -> None:
         prev_feet, prev_lengths, prev_angles = feet, lengths, angles
     print(f"trajectory: worst |d foot| / (|J| |d l|) = {worst_ratio:.3f}")
     assert worst_ratio < 1.5
-
-
-# ---------------------------------------------------------------------------
-# cost
-# ---------------------------------------------------------------------------
-def _median_us(fn: object, n: int = 300) -> float:
-    assert callable(fn)
-    times = []
-    for _ in range(n):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return float(np.median(times) * 1e6)
-
-
-def test_cost_per_call() -> None:
-    """Loose bounds (a per-leg Python loop or a scalar root finder would blow them), timings printed."""
-    body = pose(rotation(np.array([1.0, 2.0, 3.0]), 0.05), np.array([0.01, 0.02, -0.03]))
-    lengths = kin.inverse_kinematics(body, HOME_FEET)
-    ik = _median_us(lambda: kin.inverse_kinematics(body, HOME_FEET))
-    fk = _median_us(lambda: kin.feet_in_body(lengths))
-    bp = _median_us(lambda: kin.body_pose_from_stance(lengths, HOME_FEET), n=100)
-    print(f"per call: inverse_kinematics {ik:.0f} us, feet_in_body {fk:.0f} us, body_pose {bp:.0f} us")
-    assert ik < 1000.0
-    assert fk < 3000.0

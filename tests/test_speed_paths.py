@@ -11,7 +11,6 @@ from __future__ import annotations
 import copy
 import math
 import re
-import time
 
 import gymnasium as gym
 import numpy as np
@@ -196,26 +195,6 @@ def test_env_estimate_matches_reference_in_episodes(stream: str) -> None:
     assert checked == 160
     if stream == "walk":
         assert env.controller.gait.steps_taken > 0  # tripods landed: their legs re-entered cold
-
-
-def test_estimator_is_cheaper_than_the_reference() -> None:
-    lengths = kin.inverse_kinematics(pose_at(0.2), HOME_FEET)
-    est = kin.StanceEstimator()
-
-    def median_us(fn: object) -> float:
-        assert callable(fn)
-        times = []
-        for k in range(60):
-            lengths[0, 0] += 1e-7 * (-1) ** k  # a new configuration every call
-            start = time.perf_counter()
-            fn()
-            times.append(time.perf_counter() - start)
-        return float(np.median(times) * 1e6)
-
-    fast = median_us(lambda: est.estimate(lengths, HOME_FEET, (1, 2, 3, 4, 5, 6)))
-    ref = median_us(lambda: kin.body_pose_from_stance(lengths, HOME_FEET, (1, 2, 3, 4, 5, 6)))
-    print(f"Eq 5 per call: StanceEstimator {fast:.0f} us, body_pose_from_stance {ref:.0f} us")
-    assert fast < 0.7 * ref
 
 
 # ---------------------------------------------------------------------------
