@@ -17,8 +17,9 @@ observations whose odometry frame is the robot's pose where the phase env starts
 Everything the policy uses is sensor data (the observation) and the expert's state, which
 is itself computed from past observations.  Use it through the harness::
 
-    HEXDOOR_HYBRID_MODEL=logs/ppo/HexDoorLocateHandle-v0_2/best_model.zip \
-        hexdoor eval --policy train.hybrid:policy_from_env --suite paper --episodes 20 --out out/hybrid
+    hexdoor eval --policy train.hybrid:HybridPolicy \
+        --policy-kwargs path=logs/ppo/HexDoorLocateHandle-v0_2/best_model.zip \
+        --suite paper --episodes 20 --out out/hybrid
 
 Only residual runs are accepted: a from-scratch model would need a sensor-only rule for
 handing the phase back to the expert (where exactly is the handle?), which the expert's
@@ -37,10 +38,9 @@ from numpy.typing import NDArray
 from hexdoor_env.door_env import OBSERVATION_SLICES
 from train.residual import ResidualPolicy, _run_config
 
-__all__ = ["ENV_VAR", "HybridPolicy", "observation_in_frame", "policy_from_env"]
+__all__ = ["HybridPolicy", "observation_in_frame"]
 
 FloatArray = NDArray[np.float64]
-ENV_VAR = "HEXDOOR_HYBRID_MODEL"
 
 
 def observation_in_frame(obs: FloatArray, rotation: FloatArray, origin: FloatArray) -> FloatArray:
@@ -108,11 +108,3 @@ class HybridPolicy(ResidualPolicy):
             self._frame = (self.expert.rotation, self.expert.position)  # decoded from this obs
         self.learned_steps += 1
         return self._corrected(observation_in_frame(obs, *self._frame), proposal)
-
-
-def policy_from_env() -> HybridPolicy:
-    """A :class:`HybridPolicy` for the model named by ``$HEXDOOR_HYBRID_MODEL`` (harness factory)."""
-    path = os.environ.get(ENV_VAR)
-    if not path:
-        raise ValueError(f"set {ENV_VAR} to the residual model's .zip (trained on a phase env)")
-    return HybridPolicy(path)

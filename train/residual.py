@@ -22,8 +22,8 @@ env's ``expert_handover()`` (the door plane a perfect phase 1 would have measure
 
 :class:`ResidualPolicy` runs a trained residual model with the expert behind the
 harness's policy interface (``reset``/``act``/``phase``/``stop_requested``), for
-``HexDoor-v0`` evaluation: ``hexdoor eval --policy train.residual:policy_from_env``
-with ``HEXDOOR_RESIDUAL_MODEL=logs/ppo/HexDoor-v0_1/best_model.zip``.
+``HexDoor-v0`` evaluation: ``hexdoor eval --policy train.residual:ResidualPolicy
+--policy-kwargs path=logs/ppo/HexDoor-v0_1/best_model.zip``.
 """
 
 from __future__ import annotations
@@ -43,11 +43,10 @@ from numpy.typing import NDArray
 from hexdoor_env.geometry import DEFAULT_GEOMETRY
 from policies.expert import ExpertParams, ExpertPolicy
 
-__all__ = ["DEFAULT_SCALE", "ResidualExpertWrapper", "ResidualPolicy", "policy_from_env", "start_expert_at"]
+__all__ = ["DEFAULT_SCALE", "ResidualExpertWrapper", "ResidualPolicy", "start_expert_at"]
 
 FloatArray = NDArray[np.float64]
 DEFAULT_SCALE = 0.3  # correction at +-1 moves the action by +-0.3 (0.03 m/s, 4.5 deg/s)
-ENV_VAR = "HEXDOOR_RESIDUAL_MODEL"
 
 
 def start_expert_at(
@@ -232,11 +231,3 @@ def _run_config(model_path: Path) -> dict[str, Any]:
             loaded = yaml.safe_load(path.read_text(encoding="utf-8"))
             return loaded if isinstance(loaded, dict) else {}
     return {}
-
-
-def policy_from_env() -> ResidualPolicy:
-    """A :class:`ResidualPolicy` for the model named by ``$HEXDOOR_RESIDUAL_MODEL`` (harness factory)."""
-    path = os.environ.get(ENV_VAR)
-    if not path:
-        raise ValueError(f"set {ENV_VAR} to the residual model's .zip")
-    return ResidualPolicy(path)
