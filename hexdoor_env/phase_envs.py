@@ -30,14 +30,11 @@ from gymnasium.utils import EzPickle
 from numpy.typing import NDArray
 
 from hexdoor_env import constants as C
-from hexdoor_env.body_control import MassDamperParams
 from hexdoor_env.door_env import (
-    DEFAULT_GAIT_CONTACT_FORCE,
     OBSERVATION_SLICES,
     HexDoorEnv,
     observed_rotation,
 )
-from hexdoor_env.gait import GaitParams
 from hexdoor_env.geometry import DEFAULT_GEOMETRY, RobotGeometry
 from hexdoor_env.scenario import Scenario, ScenarioDistribution, paper_distribution
 from hexdoor_env.scene import (
@@ -533,41 +530,13 @@ class HexDoorLocateHandleEnv(_PhaseEnv):
         w_contact: float = 0.01,
         scenario_distribution: ScenarioDistribution | None = None,
         frame_skip: int = 20,
-        mass_damper: MassDamperParams | None = None,
-        gait: GaitParams | None = None,
-        force_limit: float = 250.0,
-        force_soft: float = 100.0,
-        touch_force_rise: float | None = 25.0,
-        gait_contact_force: float = DEFAULT_GAIT_CONTACT_FORCE,
-        w_force: float = 1.0,
-        success_bonus: float = 100.0,
-        render_mode: str | None = None,
-        width: int = 640,
-        height: int = 480,
-        camera: str = C.FRONT_CAMERA,
-        shadows: bool = True,
-        geometry: RobotGeometry = DEFAULT_GEOMETRY,
-        stop_action: bool = False,
+        **kwargs: Any,
     ) -> None:
         base = scenario_distribution or paper_distribution()
         super().__init__(
             scenario_distribution=base,
             frame_skip=frame_skip,
-            mass_damper=mass_damper,
-            gait=gait,
-            force_limit=force_limit,
-            force_soft=force_soft,
-            touch_force_rise=touch_force_rise,
-            gait_contact_force=gait_contact_force,
-            w_force=w_force,
-            success_bonus=success_bonus,
-            render_mode=render_mode,
-            width=width,
-            height=height,
-            camera=camera,
-            shadows=shadows,
-            geometry=geometry,
-            stop_action=stop_action,
+            **kwargs,
         )
         EzPickle.__init__(
             self,
@@ -580,21 +549,7 @@ class HexDoorLocateHandleEnv(_PhaseEnv):
             w_contact=w_contact,
             scenario_distribution=scenario_distribution,
             frame_skip=frame_skip,
-            mass_damper=mass_damper,
-            gait=gait,
-            force_limit=force_limit,
-            force_soft=force_soft,
-            touch_force_rise=touch_force_rise,
-            gait_contact_force=gait_contact_force,
-            w_force=w_force,
-            success_bonus=success_bonus,
-            render_mode=render_mode,
-            width=width,
-            height=height,
-            camera=camera,
-            shadows=shadows,
-            geometry=geometry,
-            stop_action=stop_action,
+            **kwargs,
         )
         lo, hi = (float(v) for v in handle_distance)
         if not 0.0 <= lo <= hi:
@@ -822,40 +777,12 @@ class HexDoorLocateDoorEnv(_PhaseEnv):
         w_estimate: float = 10.0,
         scenario_distribution: ScenarioDistribution | None = None,
         frame_skip: int = 20,
-        mass_damper: MassDamperParams | None = None,
-        gait: GaitParams | None = None,
-        force_limit: float = 250.0,
-        force_soft: float = 100.0,
-        touch_force_rise: float | None = 25.0,
-        gait_contact_force: float = DEFAULT_GAIT_CONTACT_FORCE,
-        w_force: float = 1.0,
-        success_bonus: float = 100.0,
-        render_mode: str | None = None,
-        width: int = 640,
-        height: int = 480,
-        camera: str = C.FRONT_CAMERA,
-        shadows: bool = True,
-        geometry: RobotGeometry = DEFAULT_GEOMETRY,
-        stop_action: bool = False,
+        **kwargs: Any,
     ) -> None:
         super().__init__(
             scenario_distribution=scenario_distribution,
             frame_skip=frame_skip,
-            mass_damper=mass_damper,
-            gait=gait,
-            force_limit=force_limit,
-            force_soft=force_soft,
-            touch_force_rise=touch_force_rise,
-            gait_contact_force=gait_contact_force,
-            w_force=w_force,
-            success_bonus=success_bonus,
-            render_mode=render_mode,
-            width=width,
-            height=height,
-            camera=camera,
-            shadows=shadows,
-            geometry=geometry,
-            stop_action=stop_action,
+            **kwargs,
         )
         EzPickle.__init__(
             self,
@@ -871,21 +798,7 @@ class HexDoorLocateDoorEnv(_PhaseEnv):
             w_estimate=w_estimate,
             scenario_distribution=scenario_distribution,
             frame_skip=frame_skip,
-            mass_damper=mass_damper,
-            gait=gait,
-            force_limit=force_limit,
-            force_soft=force_soft,
-            touch_force_rise=touch_force_rise,
-            gait_contact_force=gait_contact_force,
-            w_force=w_force,
-            success_bonus=success_bonus,
-            render_mode=render_mode,
-            width=width,
-            height=height,
-            camera=camera,
-            shadows=shadows,
-            geometry=geometry,
-            stop_action=stop_action,
+            **kwargs,
         )
         if n_touches < 3:
             raise ValueError(f"n_touches={n_touches!r} must be >= 3 (a plane needs three points)")
