@@ -17,6 +17,7 @@ The steps, in order: :func:`_make_env`, the policy, :func:`_start`, the video's 
 from __future__ import annotations
 
 import contextlib
+import math
 import time
 import traceback
 from collections.abc import Callable, Mapping, Sequence
@@ -245,6 +246,11 @@ def _score(
     errors = estimation_errors(estimates, truth)
     rec.door_yaw_error_deg = errors["door_yaw_error_deg"]
     rec.door_normal_error_deg = errors["door_normal_error_deg"]
+    env_error = info.get("door_normal_error_deg")
+    if rec.door_normal_error_deg is None and env_error is not None and math.isfinite(float(env_error)):
+        # A policy without its own estimate on HexDoorLocateDoor: the env's plane through the
+        # policy's touches (computed from the observation) is the estimate that is scored.
+        rec.door_normal_error_deg = float(env_error)
     rec.handle_error_mm = errors["handle_error_mm"]
 
 

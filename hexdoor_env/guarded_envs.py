@@ -101,6 +101,8 @@ SEARCH_BOXES: dict[str, tuple[float, float, float, float, float, float]] = {
     "locate_door": (-0.6, 0.6, -0.3, 0.3, -1.6, 0.4),
 }
 
+#: m, the sweep away from the handle of a reversal start (``easy_reversal``), one drawn per episode.
+_REVERSAL_DISTANCES = (0.4, 0.8, 1.6)
 #: m, handle distance from the tool of an easy start (:meth:`GuardedMoveEnv.set_easy_start_prob`).
 EASY_HANDLE_DISTANCE = (0.2, 0.6)
 
@@ -199,6 +201,7 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
     | guard_force | 30.0 | N, contact force that ends any move |
     | max_distance | 1.6 | m, longest move of the continuous action |
     | search_box | ``SEARCH_BOXES[task]`` | m, (x_lo, x_hi, y_lo, y_hi, z_lo, z_hi) about the start |
+    | easy_reversal | 0.0 | share of easy starts that also sweep away from the handle (training) |
     | w_time | 0.1 | reward per simulated second (a cost) |
     | horizon_steps | inner's | 50 Hz steps of simulated time before truncation (12000 / 4000) |
     | base_observation | True | include the 49-float 50 Hz observation (False: only its tared wrench) |
@@ -222,6 +225,9 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
     _last_info: dict[str, Any]
     _sums: dict[str, float]
     _easy_start: bool = False
+    _easy_reversal: bool = False
+    _reversal_distance: float = 0.4
+    _reset_info: Mapping[str, Any] = {}
 
     def __init__(
         self,
@@ -237,6 +243,7 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
         horizon_steps: int | None = None,
         base_observation: bool = True,
         search_box: tuple[float, float, float, float, float, float] | str | None = "default",
+        easy_reversal: float = 0.0,
         render_mode: str | None = None,
         **inner_kwargs: Any,
     ) -> None:
@@ -253,6 +260,7 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
             horizon_steps=horizon_steps,
             base_observation=base_observation,
             search_box=search_box,
+            easy_reversal=easy_reversal,
             render_mode=render_mode,
             **inner_kwargs,
         )
@@ -276,6 +284,9 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
         if not (math.isfinite(max_distance) and _MIN_DISTANCE < max_distance <= 3.0):
             raise ValueError(f"max_distance={max_distance!r} m must be in ({_MIN_DISTANCE}, 3.0] m")
         self.search_box = _checked_box(task, search_box)
+        if not (math.isfinite(easy_reversal) and 0.0 <= easy_reversal <= 1.0):
+            raise ValueError(f"easy_reversal={easy_reversal!r} must be in [0, 1]")
+        self.easy_reversal = float(easy_reversal)
         horizon = default_horizon if horizon_steps is None else int(horizon_steps)
         if horizon < 1:
             raise ValueError(f"horizon_steps={horizon_steps!r} must be >= 1")
@@ -331,15 +342,16 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
         """Reset the inner env (same seed, same scenario) and tare the sensor; see the class docstring."""
         super().reset(seed=seed)
         obs, info = self._inner_reset(seed, options)
-        easy = self._easy_start
+        easy, reversal = self._easy_start, self._easy_reversal
         self._clear_episode()
-        self._easy_start = easy
+        self._easy_start, self._easy_reversal = easy, reversal
         self._obs = obs
         self._sim_time0 = float(info["sim_time"])
         self.moves.start(obs, threshold=self.touch_force)
         self._start_position = self.moves.position()
         self.memory.track(self.moves.tip())
         self._last_info = info
+        self._reset_info = info
         self._tare()
         if self._easy_start:
             self._easy_approach()
@@ -363,7 +375,10 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
         (0.2-0.6 m) and, before the first decision, runs two moves for the policy: forward until
         the door is touched, then 2 cm back into the door-lever gap (they are in the
         observation's move and contact history and in the episode's time).  One sweep the
-        right way and one drop then take the turning pose.  It changes the start state only,
+        right way and one drop then take the turning pose.  A share ``easy_reversal`` (the
+        constructor's) of them then sweeps 0.4, 0.8 or 1.6 m *away* from the handle, so that the
+        policy also starts where a search that chose the wrong side must turn back
+        (``info["easy_reversal"]``).  It changes the start state only,
         never the physics, the rewards or success; ``info["easy_start"]`` says which start an
         episode had.  Evaluation uses 0 (the default): the task's own start.
         """
@@ -416,8 +431,11 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
         self, seed: int | None, options: Mapping[str, Any] | None
     ) -> tuple[FloatArray, dict[str, Any]]:
         """The inner reset; the handle nearer (``EASY_HANDLE_DISTANCE``) for an easy start."""
-        draw = float(self.np_random.random())  # drawn every episode: common random numbers
+        # Drawn every episode, used or not: common random numbers.
+        draw, reversal, ladder = (float(v) for v in self.np_random.random(3))
         self._easy_start = self.task == "locate_handle" and draw < self.easy_start_prob
+        self._easy_reversal = self._easy_start and reversal < self.easy_reversal
+        self._reversal_distance = _REVERSAL_DISTANCES[min(int(ladder * 3), 2)]
         if not self._easy_start:
             return self.inner.reset(seed=seed, options=options)
         inner = self.inner
@@ -438,7 +456,12 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
         """
         forward = GuardedMove(DIRECTIONS[4].copy(), 0.2, SPEEDS[0])
         back = GuardedMove(DIRECTIONS[5].copy(), 0.02, SPEEDS[1])
-        for move in (forward, back):
+        moves = [forward, back]
+        if self._easy_reversal:
+            # The handle is on the robot's left for a positive offset (phase env's info).
+            away = 0 if float(self._reset_info.get("handle_offset", 0.0)) > 0.0 else 1  # right / left
+            moves.append(GuardedMove(DIRECTIONS[away].copy(), self._reversal_distance, SPEEDS[1]))
+        for move in moves:
             if self._done:
                 return
             self._run(move)
@@ -561,6 +584,7 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
             decisions=self.memory.decisions,
             touch_threshold=float(self.moves.threshold),
             easy_start=bool(self._easy_start),
+            easy_reversal=bool(self._easy_reversal),
         )
         for name in self._reward_names:
             out.setdefault(name, 0.0)

@@ -90,3 +90,16 @@ def test_policy_kwargs_reach_a_module_policy_and_no_other(
     )
     assert rc == 2 and "apply to a 'module:attribute' policy" in capsys.readouterr().err
     assert not out.exists()  # refused before any episode
+
+
+def test_a_door_search_without_its_own_estimate_is_scored_by_the_envs_plane() -> None:
+    """The harness records the plane through the policy's touches (HexDoorLocateDoor's estimate)."""
+    rec = run_episode(
+        "policies.guarded_search:door_search",
+        "paper",
+        6000,
+        env_id="HexDoorLocateDoorGuarded-v0",
+        max_steps=None,
+    )
+    assert rec["outcome"] == "success" and rec["estimates"] == {}
+    assert rec["door_normal_error_deg"] is not None and 0.0 <= rec["door_normal_error_deg"] <= 2.0
