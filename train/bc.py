@@ -223,13 +223,13 @@ def _write_config(run_dir: Path, config: BCConfig, entry: dict[str, Any], extra:
         "algo": "bc",
         "bc_target": config.target,
         "env_id": config.env_id,
-        **extra,
+        **{k: v for k, v in extra.items() if k != "loss"},
         "seed": config.seed,
         "bc": {
             "epochs": config.epochs,
             "batch_size": config.batch_size,
             "lr": config.lr,
-            "loss": "gaussian nll" if config.target == "ppo" else "squashed gaussian nll",
+            "loss": extra.pop("loss"),
         },
         "policy": entry.get("policy", "MlpPolicy"),
         "hyperparams": {k: v for k, v in entry.items() if k not in _RUN_KEYS},
@@ -301,6 +301,13 @@ def train_bc(config: BCConfig) -> BCResult:
                 "policy": hexdoor_meta.get("policy"),
                 "code_permalink": meta.get("code_permalink"),
             },
+            "loss": (
+                "squashed gaussian nll"
+                if config.target == "sac"
+                else "gaussian nll"
+                if isinstance(model.action_space, gym.spaces.Box)
+                else "categorical nll"
+            ),
             "normalize": {
                 k: v
                 for k, v in venv.__dict__.items()
@@ -344,7 +351,9 @@ def train_bc(config: BCConfig) -> BCResult:
             writer.writerow([epoch, f"{losses[-1]:.9g}", f"{mses[-1]:.9g}", f"{wall:.3f}"])
             f.flush()
             if config.verbose:
-                print(f"epoch {epoch:>4}/{config.epochs}  loss {losses[-1]:+.5f}  action mse {mses[-1]:.6f}")
+                print(
+                    f"epoch {epoch:>4}/{config.epochs}  loss {losses[-1]:+.5f}  action error {mses[-1]:.6f}"
+                )
     policy.set_training_mode(False)
     model_path = run_dir / "best_model.zip"
     model.save(model_path)
@@ -414,6 +423,6 @@ def run_cli(args: argparse.Namespace, argv: Sequence[str]) -> int:
     print(f"model           {result.model_path} ({config.target.upper()}.load reads it)")
     print(
         f"cloned {result.samples} steps in {result.wall_s:.1f} s: loss {result.losses[0]:+.4f} -> "
-        f"{result.losses[-1]:+.4f}, action mse {result.action_mse[0]:.5f} -> {result.action_mse[-1]:.5f}"
+        f"{result.losses[-1]:+.4f}, action error {result.action_mse[0]:.5f} -> {result.action_mse[-1]:.5f}"
     )
     return 0
