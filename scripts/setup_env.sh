@@ -5,16 +5,19 @@
 #      apt is skipped entirely when they are all installed already.
 #   2. A virtualenv in .venv (created with `python3 -m venv` if missing).
 #   3. pip upgraded, torch==2.13.0 first (the CPU wheel on this machine's disk),
-#      then `pip install -c constraints.txt -e '.[dev,learn]'` (constraints.txt pins the versions the
-#      published numbers were measured with), which also compiles the C kernels (setup.py).
+#      then `pip install -c constraints.txt -e '.[dev,learn,train]'` (constraints.txt pins the versions
+#      the published numbers were measured with; pyproject.toml only asks torch>=2.2 and
+#      stable-baselines3>=2.4, in its `train` extra), which also compiles the C kernels (setup.py).
 #   4. A check that the C kernels import (rebuilt if their module went missing).
 #
 # A stamp file .venv/.installed-<hash> (hash of pyproject.toml, setup.py, the C source,
 # constraints.txt and this script) makes a second run a no-op for step 3. Environment knobs:
 #   PYTHON=python3          interpreter used to create the venv
 #   VENV=.venv              virtualenv location (relative to the repo root)
-#   HEXDOOR_EXTRAS=dev,learn  extras for the editable install (e.g. "dev,learn,train"; learn: minari,
-#                           h5py, jax and sb3-contrib for datasets, BC and RecurrentPPO)
+#   HEXDOOR_EXTRAS=dev,learn,train  extras for the editable install (learn: minari, h5py, jax and
+#                           sb3-contrib for datasets, BC and RecurrentPPO; tensorboard: TensorBoard logs);
+#                           `train` (torch, Stable-Baselines3) is added when missing: this set-up
+#                           always installs them
 #   HEXDOOR_SKIP_APT=1      do not touch Debian packages
 set -euo pipefail
 SECONDS=0
@@ -24,7 +27,10 @@ REPO_ROOT="$(pwd)"
 
 PYTHON="${PYTHON:-python3}"
 VENV="${VENV:-.venv}"
-EXTRAS="${HEXDOOR_EXTRAS:-dev,learn}"
+EXTRAS="${HEXDOOR_EXTRAS:-dev,learn,train}"
+# torch and Stable-Baselines3 are the `train` extra's (the library itself does not need them); the
+# project's own environment always has them.
+[[ ",$EXTRAS," == *",train,"* ]] || EXTRAS="${EXTRAS:+$EXTRAS,}train"
 TORCH_SPEC="torch==2.13.0"
 # gcc and libc6-dev build the optional C kernels of the control layer (hexdoor_env/_fastpath.c).
 APT_PACKAGES=(libosmesa6 libegl1 libgl1 libglx-mesa0 libegl-mesa0 libgl1-mesa-dri ffmpeg gcc libc6-dev)

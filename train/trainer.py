@@ -696,7 +696,7 @@ def train(config: TrainConfig) -> TrainResult:
     tb_note = (
         "TensorBoard event files in the run folder"
         if tensorboard
-        else "tensorboard is not installed: no TensorBoard logs (pip install -e '.[train]')"
+        else "tensorboard is not installed: no TensorBoard logs (pip install -e '.[tensorboard]')"
     )
     _write_run_files(run_dir, config, plan, tb_note)
     if not tensorboard:
