@@ -60,7 +60,7 @@ def run_episode(
     *,
     record: bool = False,
     video_path: str | None = None,
-    max_steps: int | None = 15000,
+    max_steps: int | None = None,
     env_kwargs: Mapping[str, Any] | None = None,
     policy_factory: Callable[[], Any] | None = None,
     env_id: str = DEFAULT_ENV_ID,

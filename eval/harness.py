@@ -171,7 +171,7 @@ def evaluate(
     video: bool = False,
     progress: bool = True,
     *,
-    max_steps: int | None = 15000,
+    max_steps: int | None = None,
     env_kwargs: Mapping[str, Any] | None = None,
     figures: bool = True,
     env_id: str | None = None,

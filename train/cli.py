@@ -20,10 +20,6 @@ training throughput in env steps per second.
 
 from __future__ import annotations
 
-import os
-
-os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; must precede the first mujoco import
-
 import argparse
 import sys
 from collections.abc import Sequence

@@ -59,15 +59,12 @@ for another suite pass ``scenario_distribution=SUITES[suite]`` (``hexdoor.suite`
 
 from __future__ import annotations
 
-import os
-
-os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; must precede the first mujoco import
-
 import argparse
 import contextlib
 import copy
 import json
 import multiprocessing
+import os
 import secrets
 import shutil
 import subprocess
