@@ -1,4 +1,7 @@
-"""HexDoor-v0: Gymnasium conventions, determinism and the behaviours the issue names."""
+"""HexDoor-v0: Gymnasium conventions, determinism and the behaviours the issue names.
+
+Gymnasium's and SB3's check_env run on every id in tests/test_conformance.py.
+"""
 
 from __future__ import annotations
 
@@ -20,22 +23,6 @@ FORWARD = np.array([0.0, 0.0, -1.0, 0.0, 0.0, 0.0])  # -Z_R is forward
 
 def make(**kwargs: object) -> HexDoorEnv:
     return gym.make("HexDoor-v0", **kwargs).unwrapped  # type: ignore[return-value]
-
-
-def test_gymnasium_check_env() -> None:
-    from gymnasium.utils.env_checker import check_env
-
-    env = gym.make("HexDoor-v0")
-    check_env(env.unwrapped, skip_render_check=True)
-    env.close()
-
-
-def test_sb3_check_env() -> None:
-    from stable_baselines3.common.env_checker import check_env
-
-    env = gym.make("HexDoor-v0")
-    check_env(env, warn=True)
-    env.close()
 
 
 def test_observation_structure_adds_up_to_the_space() -> None:

@@ -29,10 +29,10 @@ def _action(direction: str, distance: float) -> np.ndarray:
     return np.array([DIRECTION_NAMES.index(direction), DISTANCES.index(distance)])
 
 
+# The default (discrete) action mode is checked on every id in tests/test_conformance.py.
 @pytest.mark.parametrize("env_id", [GUARDED_LOCATE_HANDLE_ID, GUARDED_LOCATE_DOOR_ID])
-@pytest.mark.parametrize("mode", ["discrete", "continuous"])
-def test_check_env(env_id: str, mode: str) -> None:
-    env = gym.make(env_id, action_mode=mode, horizon_steps=200)
+def test_check_env_with_continuous_moves(env_id: str) -> None:
+    env = gym.make(env_id, action_mode="continuous", horizon_steps=200)
     check_env(env.unwrapped, skip_render_check=True)
     sb3_check_env(env.unwrapped)
     structure = env.unwrapped.observation_structure

@@ -41,26 +41,8 @@ def make(env_id: str, **kwargs: object) -> gym.Env:
 
 
 # ---------------------------------------------------------------------------
-# Gymnasium / SB3 conventions
+# Gymnasium / SB3 conventions (check_env on every id: tests/test_conformance.py)
 # ---------------------------------------------------------------------------
-@pytest.mark.parametrize("env_id", PHASE_IDS)
-def test_gymnasium_check_env(env_id: str) -> None:
-    from gymnasium.utils.env_checker import check_env
-
-    env = gym.make(env_id)
-    check_env(env.unwrapped, skip_render_check=True)
-    env.close()
-
-
-@pytest.mark.parametrize("env_id", PHASE_IDS)
-def test_sb3_check_env(env_id: str) -> None:
-    from stable_baselines3.common.env_checker import check_env
-
-    env = gym.make(env_id)
-    check_env(env, warn=True)
-    env.close()
-
-
 def test_registration_is_idempotent_and_sets_the_horizons() -> None:
     register_phase_envs()
     assert gym.spec(LOCATE_HANDLE_ID).max_episode_steps == LOCATE_HANDLE_STEPS == 12000
