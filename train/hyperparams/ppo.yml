@@ -53,10 +53,12 @@ HexDoorLocateHandleGuarded-v0:
   n_timesteps: 10240
   n_steps: 64
   batch_size: 64
-  n_epochs: 10
+  n_epochs: 20
   gamma: 0.95
   gae_lambda: 0.9
-  learning_rate: 1.0e-3
+  learning_rate: 2.0e-3
+  # Without an entropy bonus the policy settled on one sweep side (the 50 % plateau) and never
+  # tried the other; 0.01 keeps the reverse sweep in reach.
   ent_coef: 0.01
   max_episode_steps: 12
   env_kwargs:
@@ -65,6 +67,9 @@ HexDoorLocateHandleGuarded-v0:
     # move to move and cost a small-data learner its signal.
     base_observation: false
     contact_history: 2
+    # Half the easy starts begin after a sweep the wrong way: the policy meets the turn-back
+    # that a search from the task's own start needs when it chose the wrong side.
+    easy_reversal: 0.5
   policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]))"
   # A start-state curriculum (train/curriculum.py): without it PPO met no success in 52 episodes.
   curriculum:
