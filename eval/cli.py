@@ -103,6 +103,11 @@ def build_parser() -> argparse.ArgumentParser:
         add_help=False,  # main() hands everything after `train` to train.cli unparsed
     )
     sub.add_parser(
+        "report",
+        help="write the results page (docs/results.md) from runs' results.json (eval.results_page)",
+        add_help=False,  # main() hands everything after `report` to eval.results_page unparsed
+    )
+    sub.add_parser(
         "demos",
         help="record a policy's episodes as a Minari dataset (forwards its arguments to train.demos)",
         add_help=False,  # main() hands everything after `demos` to train.demos unparsed
@@ -189,6 +194,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     args_list = list(sys.argv[1:] if argv is None else argv)
     if args_list and args_list[0] == "train":
         return _train(args_list[1:])
+    if args_list and args_list[0] == "report":
+        from eval.results_page import main as report_main
+
+        return report_main(args_list[1:])
     if args_list and args_list[0] == "demos":
         from train.demos import main as demos_main
 
