@@ -60,7 +60,7 @@ class ExpertParams:
 
     # m/s, free moves (a full-scale action moves the body at 0.10 m/s).  0.095 with a first touch at
     # 0.06 saved 6.6 % of the paper suite's time but raised the `wide` suite's peak forces (two
-    # episodes over 200 N, one force_limit, in seeds 3030-3099): docs/results.md.
+    # episodes over 200 N, one force_limit, in seeds 3030-3099): docs/tried.md, CHANGELOG.md.
     travel_speed: float = 0.08
     # m/s, guarded moves towards a contact: touches B and C of locate-door, the handle search's door
     # touches, the drop onto the lever and the push that opens the door.  These can meet a latched
@@ -89,7 +89,7 @@ class ExpertParams:
     # and wait).  A body stopped mid-swing leaves the landed tripod ahead of it, and the gait
     # re-centres it with a third swing.  The default (= travel_speed) does not slow down: with
     # the elliptic contacts and the gait hold a swing's jolt no longer needs it, and the old
-    # 0.01 m/s cost 18 % of the episode time (docs/results.md).
+    # 0.01 m/s cost 18 % of the episode time (CHANGELOG.md, the measurement log).
     swing_speed: float = 0.08
     confirm_steps: int = 60  # most steps a weak pulse felt mid-swing is held for, to confirm it
     first_touch_max: float = 1.2  # m, give up finding the door after this forward travel
@@ -129,7 +129,7 @@ class ExpertParams:
     # The hinge side gets as much more room.  On a door barely wider than the robot the middle
     # hinge-side leg has to push the leaf open near the hinge, where its leverage is poorest: with
     # Eq. (20) as printed (0), the five `wide` doors of seeds 3000-3099 whose walk-through met
-    # 150-291 N (one `force_limit`) met 81-96 N with 3 cm (docs/results.md).
+    # 150-291 N (one `force_limit`) met 81-96 N with 3 cm (CHANGELOG.md, walk_inset).
     walk_inset: float = 0.03
     walk_margin: float = 0.45  # m, extra forward walk past Eq. (21)'s distance (unknown wall thickness)
     phase_timeout: dict[str, float] = field(
