@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import os
+import sys
 from collections.abc import Mapping
 from typing import Any
 
@@ -76,6 +78,13 @@ DEFAULT_GAIT_CONTACT_FORCE = 65.0
 _GAIT_TOUCH_COOLDOWN_STEPS = 15
 
 TERMINATIONS = ("success", "force_limit", "fall", "sim_unstable", "blocked")
+
+
+def _has_display() -> bool:
+    """Whether an interactive viewer can open: on Linux, an X or Wayland display is set."""
+    if not sys.platform.startswith("linux"):
+        return True  # macOS and Windows open their own windows (macOS needs mjpython)
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
 class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
@@ -184,7 +193,7 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
     | force_limit | 250.0 | N, tool force that stops the task |
     | force_soft | 100.0 | N, tool force above which the force cost starts |
     | w_door, w_progress, w_force, success_bonus | 10, 10, 1, 100 | reward weights |
-    | render_mode | None | "rgb_array" or "human" |
+    | render_mode | None | "rgb_array" or "human" (MuJoCo's passive viewer; needs a display) |
     | width, height, camera, shadows | 640, 480, "front", True | rendering |
     | touch_force_rise | 25.0 | N, tool-force rise within a step that stops the body (None: off) |
     | gait_contact_force | 65.0 | N, tool force above which no tripod lifts |
@@ -257,6 +266,12 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise ValueError(
                 f"render_mode={render_mode!r} must be None or one of {self.metadata['render_modes']}"
+            )
+        if render_mode == "human" and not _has_display():
+            raise RuntimeError(
+                "render_mode='human' opens MuJoCo's viewer, which needs a display, and this machine has "
+                "none (DISPLAY and WAYLAND_DISPLAY are unset); use render_mode='rgb_array' (frames, "
+                "gymnasium's RecordVideo, hexdoor eval --video) on a headless machine"
             )
         self.distribution = scenario_distribution or paper_distribution()
         self.frame_skip = frame_skip

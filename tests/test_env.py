@@ -108,6 +108,18 @@ def test_scenario_in_info_and_pinning() -> None:
         env.reset(options={"scenaro": {}})
 
 
+def test_human_rendering_without_a_display_is_a_clear_error(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(sys, "platform", "linux")
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    with pytest.raises(
+        RuntimeError, match=r"render_mode='human' .* needs a display.*use render_mode='rgb_array'"
+    ):
+        gym.make("HexDoor-v0", render_mode="human")
+    monkeypatch.setenv("DISPLAY", ":0")  # with a display the env is made (the viewer opens at render())
+    gym.make("HexDoor-v0", render_mode="human").close()
+
+
 def test_model_data_and_dt_as_in_gymnasium_mujoco_envs() -> None:
     import mujoco
 
