@@ -92,6 +92,18 @@ class ExpertParams:
     # 0.01 m/s cost 18 % of the episode time (CHANGELOG.md, the measurement log).
     swing_speed: float = 0.08
     confirm_steps: int = 60  # most steps a weak pulse felt mid-swing is held for, to confirm it
+    # The pulse rule of every guarded move.  A tripod landing jolts the tool by up to ~7 N for a
+    # step or two, so a pulse counts at once only with all feet stood ``settled_steps`` steps, or
+    # when the wrench scaled by ``strong_pulse_scale`` (0.4: 2.5x the threshold) already crosses
+    # it; a weaker one must last ``weak_pulse_steps`` steps and then be confirmed standing.
+    settled_steps: int = 4
+    strong_pulse_scale: float = 0.4
+    weak_pulse_steps: int = 2
+    # Steps after a landing during which a guarded approach slows to ``swing_speed`` (a swing
+    # shakes the body, and the shake against a rigid contact reads hundreds of newtons).
+    swing_slow_steps: int = 3
+    # 1/s, how fast the ``fast_for`` stretch of a guarded move slows to its speed before it ends.
+    fast_slowdown_gain: float = 2.0
     first_touch_max: float = 1.2  # m, give up finding the door after this forward travel
     backoff_lateral: float = 0.15  # m, O' is this far left of A (and as far back: Eq. 8)
     touch_raise: float = 0.10  # m, body raised for touches A, B: the rod clears the lever band
@@ -148,6 +160,14 @@ class ExpertParams:
             raise ValueError(
                 f"ExpertParams.walk_inset={self.walk_inset!r} m must be in [0, {WALK_INSET_MAX:g}] m"
             )
+        for name, low in (("settled_steps", 0), ("weak_pulse_steps", 1), ("swing_slow_steps", 0)):
+            value = getattr(self, name)
+            if not isinstance(value, int) or value < low:
+                raise ValueError(f"ExpertParams.{name}={value!r} must be an integer >= {low}")
+        if not (np.isfinite(self.strong_pulse_scale) and 0.0 < self.strong_pulse_scale <= 1.0):
+            raise ValueError(f"ExpertParams.strong_pulse_scale={self.strong_pulse_scale!r} must be in (0, 1]")
+        if not (np.isfinite(self.fast_slowdown_gain) and self.fast_slowdown_gain > 0.0):
+            raise ValueError(f"ExpertParams.fast_slowdown_gain={self.fast_slowdown_gain!r} 1/s must be > 0")
 
 
 def _check_speeds(params: ExpertParams, max_speed: float) -> None:
@@ -348,8 +368,8 @@ class ExpertPolicy:
 
     @property
     def _feet_settled(self) -> bool:
-        """All feet have stood for four steps: a swing's jolt has died away, a pulse is a touch."""
-        return self._steps_since_landing >= 4
+        """All feet have stood ``settled_steps`` steps: a swing's jolt has died away, a pulse is a touch."""
+        return self._steps_since_landing >= self.params.settled_steps
 
     @property
     def all_feet_down(self) -> bool:
@@ -446,9 +466,9 @@ class ExpertPolicy:
             # then stops hard, so a late reaction meets the latch at full approach speed.
             stable = self._feet_settled
             pulses = pulses + 1 if touched(self.wrench) else 0
-            if (stable and pulses >= 1) or touched(self.wrench * 0.4):
+            if (stable and pulses >= 1) or touched(self.wrench * p.strong_pulse_scale):
                 return self.position
-            if pulses >= 2:
+            if pulses >= p.weak_pulse_steps:
                 # Two steps of a weak pulse with a tripod in the air or just down: a real contact,
                 # or the jolt of a swing (seen: 4-5 N on X_R for two steps, a false lever neck).
                 # Hold the body until the feet have stood for a while, and believe only a pulse
@@ -470,11 +490,10 @@ class ExpertPolicy:
             along = (
                 speed
                 if travelled >= fast_for
-                else min(p.travel_speed, max(speed, 2.0 * (fast_for - travelled)))
+                else min(p.travel_speed, max(speed, p.fast_slowdown_gain * (fast_for - travelled)))
             )
-            if self._steps_since_landing < 3:
-                # A swing shakes the body, and the shake against a rigid contact reads hundreds
-                # of newtons: with a tripod in the air the approach slows to swing_speed.
+            if self._steps_since_landing < p.swing_slow_steps:
+                # With a tripod in the air (or just down) the approach slows to swing_speed.
                 along = min(along, p.swing_speed)
             velocity = along * direction - p.position_gain * perpendicular
             if bias is not None:

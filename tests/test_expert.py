@@ -302,3 +302,17 @@ def test_the_expert_walks_through_a_door_barely_wider_than_itself() -> None:
     assert record["scenario"]["door_width"] < 1.05
     assert record["is_success"], record["termination"]
     assert record["peak_tool_force_by_phase_n"]["walk_through"] < 150.0
+
+
+def test_the_pulse_rule_settings_are_checked() -> None:
+    from policies.expert import ExpertParams
+
+    for field, value, allowed in (
+        ("settled_steps", -1, r"integer >= 0"),
+        ("weak_pulse_steps", 0, r"integer >= 1"),
+        ("swing_slow_steps", 1.5, r"integer >= 0"),
+        ("strong_pulse_scale", 1.5, r"\(0, 1\]"),
+        ("fast_slowdown_gain", 0.0, r"> 0"),
+    ):
+        with pytest.raises(ValueError, match=rf"ExpertParams\.{field}={value!r} .*{allowed}"):
+            ExpertParams(**{field: value})
