@@ -57,9 +57,9 @@ HexDoorLocateHandleGuarded-v0:
   gamma: 0.95
   gae_lambda: 0.9
   learning_rate: 2.0e-3
-  # Without an entropy bonus the policy settled on one sweep side (the 50 % plateau) and never
-  # tried the other; 0.01 keeps the reverse sweep in reach.
-  ent_coef: 0.01
+  # Run 6's settings (docs/learning.md): the runs that added an entropy bonus, the search box
+  # or reversal starts (8-10) learned less; run 11 with these learned as run 6 did.
+  ent_coef: 0.0
   max_episode_steps: 12
   env_kwargs:
     horizon_steps: 4500
@@ -67,9 +67,8 @@ HexDoorLocateHandleGuarded-v0:
     # move to move and cost a small-data learner its signal.
     base_observation: false
     contact_history: 2
-    # Half the easy starts begin after a sweep the wrong way: the policy meets the turn-back
-    # that a search from the task's own start needs when it chose the wrong side.
-    easy_reversal: 0.5
+    search_box: null
+    easy_reversal: 0.0
   policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]))"
   # A start-state curriculum (train/curriculum.py): without it PPO met no success in 52 episodes.
   curriculum:
