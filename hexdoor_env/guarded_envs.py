@@ -32,7 +32,6 @@ from hexdoor_env.door_env import OBSERVATION_SIZE, OBSERVATION_SLICES
 from hexdoor_env.geometry import DEFAULT_GEOMETRY
 from hexdoor_env.guarded_moves import (
     ARRIVE_TOLERANCE,
-    HOLD_SPEED,
     MOVE_OUTCOMES,
     GuardedMove,
     GuardedMoveController,
@@ -487,10 +486,8 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
         allowed = allowed_distance(self.search_box, offset, move.direction, move.distance)
         clipped = allowed < move.distance
         if np.linalg.norm(move.direction) < 1e-9 or allowed < ARRIVE_TOLERANCE:
-            target = self.moves.position()
-            self._drive(self.moves.hold(target, self.settle_steps, HOLD_SPEED))
-            self.moves.hold_target = target
-            result = MoveResult("arrived", 0.0, self.settle_steps, np.zeros(3), self.moves.tip(), target)
+            finished, value = self._drive(self.moves.hold_in_place(self.settle_steps))
+            result = value if finished else self.moves.held_result(self.settle_steps)
         else:
             cut = replace(move, distance=allowed)
             finished, value = self._drive(self.moves.move(cut))

@@ -278,6 +278,19 @@ class GuardedMoveController:
         for _ in range(steps):
             yield self.servo(target, speed)
 
+    def hold_in_place(self, steps: int) -> Actions:
+        """A move that cannot go (no direction, or at the search box's face): hold still ``steps`` steps.
+
+        Returns :meth:`held_result`; a driver stopped by the episode's end calls it itself.
+        """
+        self.hold_target = self.position()
+        yield from self.hold(self.hold_target, steps, HOLD_SPEED)
+        return self.held_result(steps)
+
+    def held_result(self, steps: int) -> MoveResult:
+        """The ``arrived`` result of :meth:`hold_in_place`: nothing travelled, the tip where it is now."""
+        return MoveResult("arrived", 0.0, steps, np.zeros(3), self.tip(), self.hold_target.copy())
+
     def _pulse(
         self,
         start: FloatArray,

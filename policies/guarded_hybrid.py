@@ -49,7 +49,6 @@ from hexdoor_env.guarded_envs import (
 )
 from hexdoor_env.guarded_moves import (
     ARRIVE_TOLERANCE,
-    HOLD_SPEED,
     GuardedMove,
     GuardedMoveController,
     MoveResult,
@@ -160,10 +159,8 @@ class GuardedHybridPolicy(ExpertPolicy):
         offset = memory.to_frame(moves.position())
         allowed = allowed_distance(self.search_box, offset, move.direction, move.distance)
         if allowed < ARRIVE_TOLERANCE:
-            target = moves.position()
-            yield from self._drive(moves, memory, moves.hold(target, settle, HOLD_SPEED))
-            moves.hold_target = target
-            return MoveResult("arrived", 0.0, settle, np.zeros(3), moves.tip(), target)
+            held: MoveResult = yield from self._drive(moves, memory, moves.hold_in_place(settle))
+            return held
         cut = GuardedMove(memory.rotation @ move.direction, allowed, move.speed)
         result: MoveResult = yield from self._drive(moves, memory, moves.move(cut))
         yield from self._drive(moves, memory, moves.hold(moves.hold_target, settle, move.speed))
