@@ -23,7 +23,7 @@ from hexdoor_env.ft_sensor import FTSensorModel, SensorReadout, contact_wrench_f
 from hexdoor_env.gait import GaitParams
 from hexdoor_env.geometry import DEFAULT_GEOMETRY, RobotGeometry
 from hexdoor_env.physics import HexdoorPhysics
-from hexdoor_env.scenario import Scenario, ScenarioDistribution, paper_distribution
+from hexdoor_env.scenario import Scenario, ScenarioDistribution, paper_distribution, pinned_from_reset_options
 from hexdoor_env.scene import WALL_THICKNESS, build_scene
 
 FloatArray = NDArray[np.float64]
@@ -316,11 +316,7 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
     ) -> tuple[FloatArray, dict[str, Any]]:
         """Start an episode in a sampled (or pinned) scenario; see the class docstring."""
         super().reset(seed=seed)
-        options = dict(options or {})
-        unknown = set(options) - {"scenario"}
-        if unknown:
-            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; allowed: ['scenario']")
-        pinned = options.get("scenario") or {}
+        pinned = pinned_from_reset_options(options)
         self.scenario = self.distribution.sample(self.np_random, pinned)
         self._sensor_model = self.scenario.sensor_model()
         self._sensor_rng = np.random.default_rng(self.np_random.integers(2**63))

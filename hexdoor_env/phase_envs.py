@@ -36,7 +36,7 @@ from hexdoor_env.door_env import (
     observed_rotation,
 )
 from hexdoor_env.geometry import DEFAULT_GEOMETRY, RobotGeometry
-from hexdoor_env.scenario import Scenario, ScenarioDistribution, paper_distribution
+from hexdoor_env.scenario import Scenario, ScenarioDistribution, paper_distribution, pinned_from_reset_options
 from hexdoor_env.scene import (
     HANDLE_BACKSET,
     HANDLE_LEVER_LENGTH,
@@ -586,11 +586,7 @@ class HexDoorLocateHandleEnv(_PhaseEnv):
     ) -> tuple[FloatArray, dict[str, Any]]:
         """Start aligned in front of the door with the handle to one side; see the class docstring."""
         gym.Env.reset(self, seed=seed)  # seeds np_random; the base reset below does not reseed
-        options = dict(options or {})
-        unknown = set(options) - {"scenario"}
-        if unknown:
-            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; allowed: ['scenario']")
-        pinned = dict(options.get("scenario") or {})
+        pinned = pinned_from_reset_options(options)
         scenario = self.distribution.sample(self.np_random, pinned)
         side, u = self.np_random.random(2)  # always drawn: common random numbers
         if "lateral_offset" not in pinned:

@@ -53,6 +53,7 @@ __all__ = [
     "ScenarioDistribution",
     "blocked_distribution",
     "paper_distribution",
+    "pinned_from_reset_options",
     "wide_distribution",
 ]
 
@@ -313,6 +314,40 @@ class Scenario:
         """
         _check_names(overrides, "scenario field")
         return dataclasses.replace(self, **overrides)
+
+
+def pinned_from_reset_options(options: object) -> dict[str, Any]:
+    """The scenario fields a ``reset(options=...)`` pins: ``{}``, or the ``"scenario"`` entry's.
+
+    ``options`` is ``None`` or a mapping whose only key is ``"scenario"``; that entry is ``None``,
+    a mapping of :class:`Scenario` fields or a :class:`Scenario` (all of its fields pinned).
+
+    Raises:
+        TypeError: ``options`` or its ``"scenario"`` entry of another type (a string, a number,
+            a list of pairs), naming the type given and the types expected.
+        ValueError: an option other than ``"scenario"``.
+    """
+    if options is None:
+        return {}
+    if not isinstance(options, Mapping):
+        raise TypeError(
+            f"reset options must be a mapping such as {{'scenario': {{...}}}} or None, "
+            f"got {type(options).__name__} {options!r}"
+        )
+    unknown = set(options) - {"scenario"}
+    if unknown:
+        raise ValueError(f"unknown reset option(s) {sorted(map(str, unknown))}; allowed: ['scenario']")
+    scenario = options.get("scenario")
+    if scenario is None:
+        return {}
+    if isinstance(scenario, Scenario):
+        return scenario.to_dict()
+    if not isinstance(scenario, Mapping):
+        raise TypeError(
+            "reset option 'scenario' must be a mapping of Scenario fields, a Scenario or None, "
+            f"got {type(scenario).__name__} {scenario!r}"
+        )
+    return dict(scenario)
 
 
 def _check_names(names: Mapping[str, object], what: str) -> None:

@@ -114,7 +114,11 @@ class ExpertParams:
     search_speed: float = 0.08  # m/s, sideways guarded move in the door-lever gap
     search_range: float = 0.85  # m, sideways search limit from the aligned start in each direction
     lever_backoff: float = 0.05  # m, FG': back from the neck contact, shorter than a lever
-    drop_max: float = 0.07  # m, downward search depth before "no handle here"
+    # m, downward search depth before "no handle here".  From the home height the horizontal rod
+    # must come down onto the lever top of the lowest handle the scenario accepts (0.942 m: 9.7 cm);
+    # with 0.07 m 10 of 12 seeds with handles at 0.942-0.96 m ended handle_not_found, with 0.11 m
+    # they opened.
+    drop_max: float = 0.11
     rod_radius: float = DEFAULT_GEOMETRY.tool_rod_radius  # m, the robot knows its tool
     handle_neck_radius: float = 0.012  # m, assumed typical lever handle (Eq. 17 offsets)
     handle_lever_radius: float = 0.011  # m, assumed typical lever handle
@@ -124,6 +128,19 @@ class ExpertParams:
     turn_speed: float = 0.03  # m/s along the arc of Eq. (18)
     turn_max_angle: float = 1.0  # rad, give up turning beyond this (the stop is felt before)
     end_stop_force: float = 42.0  # N, |(F_x, F_y)| that means the handle reached its end stop
+    # The turn is believed only if it looks like a lever turning.  A handle that meets the end-stop
+    # force before ``turn_min_angle`` of arc has not turned (jammed, or the tool is on something
+    # rigid): door_blocked.  Over the second half of the arc a lever's return spring pushes back
+    # (the model's: 2 N m/rad from 0.5 rad of preload, 14-37 N at the rod's 7 cm): a median
+    # in-plane force under ``turn_spring_force`` means the tool swept the arc through air, beside a
+    # handle it mistook (low handles: 2 of 12 seeds "turned" 56-61 deg at 0-5 N, then pushed a
+    # latched door at 217-231 N until the walk-through timed out): handle_not_turned.
+    turn_min_angle: float = 0.35  # rad of the estimated arc (a real turn: 0.8 rad stop, ~0.95 estimated)
+    turn_spring_force: float = 8.0  # N, least median in-plane force over the arc's second half
+    # N, least median in-plane force while pushing: the rod holds the lever down against its spring
+    # (35-75 N on the paper's door); less means the lever is no longer held and the latch may
+    # still hold the door shut: door_blocked before any walk-through.
+    push_hold_force: float = 10.0
     press_depth: float = 0.006  # m, the arc target sits this far inside the lever (keeps contact)
     push_distance: float = (
         0.045  # m, forward push with the handle held (the bolt clears the strike after ~4 cm)
@@ -168,6 +185,16 @@ class ExpertParams:
             raise ValueError(f"ExpertParams.strong_pulse_scale={self.strong_pulse_scale!r} must be in (0, 1]")
         if not (np.isfinite(self.fast_slowdown_gain) and self.fast_slowdown_gain > 0.0):
             raise ValueError(f"ExpertParams.fast_slowdown_gain={self.fast_slowdown_gain!r} 1/s must be > 0")
+        if not (np.isfinite(self.turn_min_angle) and 0.0 <= self.turn_min_angle < self.turn_max_angle):
+            raise ValueError(
+                f"ExpertParams.turn_min_angle={self.turn_min_angle!r} rad must be in "
+                f"[0, turn_max_angle={self.turn_max_angle!r}) rad"
+            )
+        for name in ("turn_spring_force", "push_hold_force"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and 0.0 <= value < self.end_stop_force):
+                stop = self.end_stop_force
+                raise ValueError(f"ExpertParams.{name}={value!r} N must be in [0, end_stop_force={stop!r}) N")
 
 
 def _check_speeds(params: ExpertParams, max_speed: float) -> None:
@@ -750,12 +777,15 @@ class ExpertPolicy:
         psi0 = float(np.arctan2(radial @ up, -side * (radial @ right)))
         psi = psi0
         tip_offset = rod_axis - self.position  # body -> rod axis at the contact (fixed while turning)
+        arc_forces: list[tuple[float, float]] = []  # (turned angle, in-plane force) step by step
         while True:
             self._check_timeout()
             # The lever's reaction tilts with it: judge the end stop on the in-plane force.
-            if np.hypot(self.wrench[0], self.wrench[1]) > p.end_stop_force:
+            in_plane = float(np.hypot(self.wrench[0], self.wrench[1]))
+            if in_plane > p.end_stop_force:
                 break
-            if psi - psi0 > p.turn_max_angle:
+            arc_forces.append((psi0 - psi, in_plane))
+            if psi0 - psi > p.turn_max_angle:  # psi decreases as the lever turns down
                 raise _Stop("handle_end_not_felt")
             # The arc of Eq. (18): the contact point circles the handle axis, going down.
             target_rod = axis_point + (radius - p.press_depth) * (
@@ -767,12 +797,15 @@ class ExpertPolicy:
                 psi -= p.turn_speed * self.step_dt / max(radius, 1e-3)
             yield self._servo(target_body, p.travel_speed)
         self.estimates["handle_turn_deg"] = float(np.rad2deg(psi0 - psi))
+        self._confirm_turn(psi0 - psi, arc_forces)
         # Push the door with the handle held down (the rod keeps pressing the lever).
         start = self.position
         press = start - up * p.press_depth
         stalled_steps = 0
+        hold_forces: list[float] = []
         while float((self.position - start) @ forward) < p.push_distance:
             self._check_timeout()
+            hold_forces.append(float(np.hypot(self.wrench[0], self.wrench[1])))
             if self.wrench[2] > p.blocked_force:
                 stalled_steps += 1
                 if stalled_steps >= 3:  # three steps in a row: not a transient
@@ -782,7 +815,27 @@ class ExpertPolicy:
             offset = self.position - press
             perpendicular = offset - (offset @ forward) * forward
             yield self._action(p.touch_speed * forward - p.position_gain * perpendicular)
+        hold = float(np.median(hold_forces)) if hold_forces else 0.0
+        self.estimates["push_hold_force"] = hold
+        if hold < p.push_hold_force:
+            raise _Stop("door_blocked")
         self.push_end = self.position
+
+    def _confirm_turn(self, turned: float, arc_forces: list[tuple[float, float]]) -> None:
+        """Believe the end stop only after an arc that felt like a lever turning (see ExpertParams).
+
+        Raises:
+            _Stop: ``door_blocked`` (the handle would not turn) or ``handle_not_turned`` (no
+                spring pushed back: the tool was not on a lever).
+        """
+        p = self.params
+        if turned < p.turn_min_angle:
+            raise _Stop("door_blocked")
+        second_half = [force for angle, force in arc_forces if angle >= 0.5 * turned]
+        spring = float(np.median(second_half)) if second_half else 0.0
+        self.estimates["turn_spring_force"] = spring
+        if spring < p.turn_spring_force:
+            raise _Stop("handle_not_turned")
 
     def _walk_through(self) -> Script:
         """Phase 5 (Eqs 19-21): release the handle, line up with the door, walk through."""

@@ -108,6 +108,35 @@ def test_scenario_in_info_and_pinning() -> None:
         env.reset(options={"scenaro": {}})
 
 
+@pytest.mark.parametrize("env_id", ["HexDoor-v0", "HexDoorLocateHandle-v0"])
+@pytest.mark.parametrize(
+    ("options", "given"),
+    [
+        ("scenario", "str"),
+        (3, "int"),
+        ([("scenario", {"door_yaw_deg": 10.0})], "list"),  # pairs: once silently taken as a mapping
+        ({"scenario": "paper"}, "str"),
+        ({"scenario": [("door_yaw_deg", 10.0)]}, "list"),
+    ],
+)
+def test_reset_options_of_the_wrong_type_are_a_clear_type_error(
+    env_id: str, options: object, given: str
+) -> None:
+    env = gym.make(env_id).unwrapped
+    inner = isinstance(options, dict)
+    expected = "a mapping of Scenario fields, a Scenario or None" if inner else "a mapping"
+    with pytest.raises(TypeError, match=rf"{expected}.*got {given} "):
+        env.reset(seed=0, options=options)  # type: ignore[arg-type]
+
+
+def test_a_scenario_object_pins_every_field() -> None:
+    from hexdoor_env.scenario import Scenario
+
+    scenario = Scenario(door_yaw_deg=12.0, handle_side="left", door_distance=0.4)
+    _, info = make().reset(seed=0, options={"scenario": scenario})
+    assert info["scenario"] == scenario.to_dict()
+
+
 def test_human_rendering_without_a_display_is_a_clear_error(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(sys, "platform", "linux")
     monkeypatch.delenv("DISPLAY", raising=False)

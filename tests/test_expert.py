@@ -316,3 +316,80 @@ def test_the_pulse_rule_settings_are_checked() -> None:
     ):
         with pytest.raises(ValueError, match=rf"ExpertParams\.{field}={value!r} .*{allowed}"):
             ExpertParams(**{field: value})
+
+
+# A low handle (0.956 m, near the 0.942 m the scenario accepts) on a door yawed -36.5 deg: touch C
+# of locate-door meets the lever and the door plane comes out 19.5 deg off, so the handle search
+# "finds" a handle half a metre from the real one.  The arc of the turn then sweeps through air.
+LOW_HANDLE_MISTAKEN = {
+    **NOISELESS,
+    "handle_height": 0.9564,
+    "handle_side": "right",
+    "door_yaw_deg": -36.53,
+    "door_distance": 0.2933,
+    "lateral_offset": -0.0063,
+}
+
+
+def test_a_turn_that_felt_no_lever_spring_stops_before_any_push() -> None:
+    result = run_expert(LOW_HANDLE_MISTAKEN, max_steps=6000)
+    info, expert = result["info"], result["expert"]
+    assert info["termination"] == "blocked", info["termination"]
+    assert expert.stop_reason == "handle_not_turned"
+    assert expert.estimates["turn_spring_force"] < expert.params.turn_spring_force
+    phases = [p for _, p in expert.phase_log]
+    assert "walk_through" not in phases
+    assert abs(info["door_angle"]) < 0.01  # the latched door was never pushed open
+    assert info["peak_tool_force"] < 250.0
+
+
+def test_a_handle_near_the_lowest_accepted_height_is_found_and_opened() -> None:
+    # From the home height the drop onto this lever is 8.6 cm (with the old 7 cm: handle_not_found).
+    result = run_expert({**NOISELESS, "handle_height": 0.945, "door_yaw_deg": 0.0, "handle_side": "right"})
+    info, expert = result["info"], result["expert"]
+    assert info["termination"] == "success", (info["termination"], expert.stop_reason)
+    _, handle_err = _errors(result)
+    assert handle_err < 10.0
+    # A real turn: the lever's spring pushed back all along the second half of the arc, and the
+    # rod held the lever down through the push.
+    assert expert.estimates["turn_spring_force"] > 3 * expert.params.turn_spring_force
+    assert expert.estimates["push_hold_force"] > 3 * expert.params.push_hold_force
+
+
+@pytest.mark.parametrize(
+    ("turned", "forces", "reason"),
+    [
+        (0.2, [20.0] * 10, "door_blocked"),  # the end-stop force before 0.35 rad: the handle did not turn
+        (0.9, [3.0] * 40, "handle_not_turned"),  # a long arc with nothing pushing back
+        (0.9, [25.0] * 20 + [2.0] * 20, "handle_not_turned"),  # the spring lost halfway
+        (0.9, None, None),  # a spring rising 6 -> 40 N: believed
+    ],
+    ids=["jammed", "through-air", "lost-halfway", "lever"],
+)
+def test_the_end_stop_is_believed_only_after_a_lever_like_arc(
+    turned: float, forces: list[float] | None, reason: str | None
+) -> None:
+    from policies.expert import _Stop
+
+    expert = ExpertPolicy()
+    n = 40
+    profile = forces if forces is not None else list(np.linspace(6.0, 40.0, n))
+    arc = [(turned * k / len(profile), f) for k, f in enumerate(profile)]
+    if reason is None:
+        expert._confirm_turn(turned, arc)
+        assert expert.estimates["turn_spring_force"] > 20.0
+    else:
+        with pytest.raises(_Stop) as stop:
+            expert._confirm_turn(turned, arc)
+        assert stop.value.reason == reason
+
+
+def test_the_turn_and_push_checks_are_range_checked() -> None:
+    for field, value, allowed in (
+        ("turn_min_angle", 1.2, r"\[0, turn_max_angle=1.0\) rad"),
+        ("turn_min_angle", -0.1, r"\[0, turn_max_angle=1.0\) rad"),
+        ("turn_spring_force", 50.0, r"\[0, end_stop_force=42.0\) N"),
+        ("push_hold_force", float("nan"), r"\[0, end_stop_force=42.0\) N"),
+    ):
+        with pytest.raises(ValueError, match=rf"ExpertParams\.{field}={value!r} .*{allowed}"):
+            ExpertParams(**{field: value})
