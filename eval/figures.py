@@ -29,6 +29,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 
 from eval.output import atomic_path
+from eval.records import scenario_openable
 from eval.stats import handle_lateral_offset, wilson_interval
 
 #: Representative feet of the paper's plots (legs 2 and 5, 1-based).
@@ -214,8 +215,8 @@ def write_figures(
     out = Path(out_dir)
     plot_episode_traces(recorded, out / TRACES_PNG)
     with_scenario = [r for r in records if r.get("scenario")]
-    locked = any(bool(r["scenario"].get("locked")) for r in with_scenario)
-    key, rate_name = ("correct_outcome", "correct-outcome rate") if locked else ("is_success", "success rate")
+    shut = any(not scenario_openable(r["scenario"]) for r in with_scenario)
+    key, rate_name = ("correct_outcome", "correct-outcome rate") if shut else ("is_success", "success rate")
     hits = [bool(r.get(key)) for r in with_scenario]
     n = len(with_scenario)
     policy = records[0].get("policy") if records else "?"

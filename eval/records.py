@@ -139,3 +139,11 @@ class EpisodeRecord:
 def without_trace(record: Mapping[str, Any]) -> dict[str, Any]:
     """A record dict without its ``trace`` (as results.json and episodes.jsonl store it)."""
     return {k: v for k, v in record.items() if k != "trace"}
+
+
+def scenario_openable(scenario: Mapping[str, Any]) -> bool:
+    """Whether a record's scenario dict is a door that can open (``Scenario.openable``).
+
+    Records written before jammed handles existed have no ``handle_jammed`` key: not jammed.
+    """
+    return not (bool(scenario.get("locked")) or bool(scenario.get("handle_jammed")))

@@ -17,6 +17,7 @@ _PAPER_ROWS: tuple[tuple[str, str, str], ...] = (
     ("door closer stiffness (N m/rad)", "closer_stiffness", "a closer (rebound), not quantified"),
     ("latch", "latch", "yes"),
     ("locked", "locked", "no"),
+    ("handle jammed", "handle_jammed", "no"),
     ("start yaw to the door normal (deg)", "door_yaw_deg", "up to +-45 deg"),
     ("handle height (m)", "handle_height", "99-103 cm (assumed range)"),
     ("handle side", "handle_side", "either (search right, then left)"),

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from eval.output import atomic_write_text
+from eval.records import scenario_openable
 from eval.report import fmt, results_markdown
 
 __all__ = ["KEPT_SECTIONS", "load_run", "main", "results_page", "summary_row"]
@@ -77,8 +78,8 @@ def summary_row(results: Mapping[str, Any]) -> list[str]:
     """One row of the page's summary table."""
     n = int(results["episodes"])
     lo, hi = results["correct_outcome_ci95"]
-    locked = all(bool((r.get("scenario") or {}).get("locked")) for r in results["records"])
-    what = "safe stops" if locked else "successes"
+    shut = all(not scenario_openable(r.get("scenario") or {}) for r in results["records"])
+    what = "safe stops" if shut else "successes"
     force = results.get("peak_tool_force_n") or {}
     sim = results.get("success_sim_time_s") or results.get("sim_time_s") or {}
     versions = (results.get("platform") or {}).get("versions") or {}

@@ -158,7 +158,8 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
       the peak itself is ``info["step_peak_tool_force"]`` (N, ground truth at the control ticks),
       the episode's so far ``info["peak_tool_force"]``;
     - ``reward_success``: ``success_bonus`` on success, and the same for a declared
-      safe stop on a locked door (the correct outcome there).
+      safe stop on a door that cannot open (locked, or its handle jammed: the correct
+      outcome there).
 
     ## Starting State
     ``reset(seed=s)`` samples a :class:`~hexdoor_env.scenario.Scenario` from the
@@ -179,7 +180,8 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
     gap over 5 mm); ``blocked`` (the policy declared the door blocked with
     :meth:`declare_blocked`, or under ``stop_action`` with the action's stop component).
     ``info["correct_outcome"]`` is true for success on an openable door and for
-    ``blocked`` on a locked one.  Truncation comes from
+    ``blocked`` on one that is locked or whose handle is jammed (``Scenario.openable``).
+    Truncation comes from
     ``max_episode_steps`` in ``register()`` (15000 steps = 300 s; the expert's times are in
     ``docs/results.md``).
 
@@ -603,7 +605,7 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
     def _finish_blocked(self) -> tuple[FloatArray, float, bool, bool, dict[str, Any]]:
         self._terminated_reason = "blocked"
         terms = dict.fromkeys(self._reward_names(), 0.0)
-        if self.scenario.locked:
+        if not self.scenario.openable:
             terms["reward_success"] = self.weights["success"]
         obs = self._get_obs(step_peak_force=0.0)
         info = self._get_info(reward_terms=terms, limited=False)
@@ -667,7 +669,7 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
         views = physics.views
         reason = self._terminated_reason
         success = reason == "success"
-        correct = (reason == "blocked") if self.scenario.locked else success
+        correct = success if self.scenario.openable else (reason == "blocked")
         q = physics.root_qpos
         info: dict[str, Any] = {
             "is_success": success,

@@ -72,6 +72,7 @@ _DOOR_FIELDS = (
     "hinge_friction",
     "latch",
     "locked",
+    "handle_jammed",
     "floor_friction",
 )
 #: Numeric door fields whose allowed range is exactly :meth:`DoorParameters.ranges`.
@@ -92,7 +93,7 @@ _OWN_RANGES: dict[str, tuple[float, float]] = {
     "ft_noise_std": (0.0, 10.0),
     "floor_friction": (0.3, 2.0),
 }
-_BOOL_FIELDS = ("latch", "locked")
+_BOOL_FIELDS = ("latch", "locked", "handle_jammed")
 _HANDLE_SIDES = ("left", "right")
 _BIAS_LEN = 6
 
@@ -139,6 +140,8 @@ class Scenario:
         closer_damping: door-closer damping (N m s / rad).
         latch: whether the door has a spring latch bolt released by the handle.
         locked: whether a deadbolt keeps the door shut whatever the handle does.
+        handle_jammed: whether the handle is jammed: it turns a few degrees of free play and
+            no further, so the latch keeps the door shut.
         ft_noise_std: Gaussian noise std of each force axis (N, 0..10); each
             torque axis gets ``ft_noise_std / 30`` (N m).
         ft_bias: constant bias of the six axes ``(Fx, Fy, Fz, Mx, My, Mz)`` in
@@ -160,6 +163,7 @@ class Scenario:
     closer_damping: float = 25.0
     latch: bool = True
     locked: bool = False
+    handle_jammed: bool = False
     ft_noise_std: float = 0.3
     ft_bias: Bias = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     floor_friction: float = 1.0
@@ -242,6 +246,14 @@ class Scenario:
         for i, (value, (lo, hi)) in enumerate(zip(self.ft_bias, self.ft_bias_ranges(), strict=True)):
             if not math.isfinite(value) or not lo <= value <= hi:
                 raise _out_of_range(f"ft_bias[{i}]", value, lo, hi)
+
+    @property
+    def openable(self) -> bool:
+        """Whether the door can be opened: neither locked nor with a jammed handle.
+
+        A safe stop is the correct outcome where it cannot.
+        """
+        return not (self.locked or self.handle_jammed)
 
     # -- what the simulation consumes ----------------------------------------
     def door_parameters(self) -> dict[str, Any]:

@@ -53,6 +53,9 @@ HANDLE_NECK_RADIUS = 0.012  # m
 HANDLE_LEVER_LENGTH = 0.13  # m
 HANDLE_LEVER_RADIUS = 0.011  # m
 HANDLE_RANGE = 0.8  # rad, rest stop to end stop
+# rad, what a jammed handle still turns: free play, short of the latch cam's slack
+# (LATCH_CAM_SLACK / LATCH_CAM_GAIN = 0.14 rad), so the bolt never moves.
+HANDLE_JAM_PLAY = 0.03
 BOLT_PROTRUSION = 0.012  # m, bolt tip beyond the leaf edge when extended
 BOLT_HALF_THICKNESS = 0.012  # m, also the bevel depth
 BOLT_HALF_HEIGHT = 0.015  # m
@@ -86,6 +89,7 @@ class DoorParameters:
     handle_preload: float = 0.5  # rad
     latch: bool = True  # spring bolt in a strike, released by the handle
     locked: bool = False  # a deadbolt: the handle turns but the door stays shut
+    handle_jammed: bool = False  # the handle turns no more than HANDLE_JAM_PLAY: the latch holds
     floor_friction: float = 1.0  # sliding friction coefficient feet-floor
 
     def validate(self, geometry: RobotGeometry = DEFAULT_GEOMETRY) -> None:
@@ -503,9 +507,10 @@ class _SceneWriter:
     def handle(self, pos: list[float]) -> list[str]:
         d, s = self.d, self.sigma
         neck_end = -s * HANDLE_NECK_LENGTH
+        turn_range = HANDLE_JAM_PLAY if d.handle_jammed else HANDLE_RANGE
         return [
             f'      <body name="{C.HANDLE_BODY}" pos="{_f(pos)}">',
-            f'        <joint name="{C.HANDLE_HINGE}" type="hinge" axis="0 -1 0" range="0 {HANDLE_RANGE}"'
+            f'        <joint name="{C.HANDLE_HINGE}" type="hinge" axis="0 -1 0" range="0 {turn_range}"'
             f' stiffness="{d.handle_stiffness}" springref="{-d.handle_preload}" damping="0.05" armature="0.002"/>',
             f'        <site name="{C.HANDLE_AXIS_SITE}" pos="0 {neck_end:.6g} 0" size="0.008" group="3"/>',
             f'        <geom name="{C.HANDLE_ROSE_GEOM}" type="cylinder" material="metal"'

@@ -393,3 +393,16 @@ def test_the_turn_and_push_checks_are_range_checked() -> None:
     ):
         with pytest.raises(ValueError, match=rf"ExpertParams\.{field}={value!r} .*{allowed}"):
             ExpertParams(**{field: value})
+
+
+def test_a_jammed_handle_ends_door_blocked_before_any_push() -> None:
+    # The handle turns 0.03 rad of free play and meets its stop: the end-stop force comes after
+    # ~0.18 rad of the estimated arc, short of turn_min_angle, and the expert stops there.
+    result = run_expert({**NOISELESS, "handle_jammed": True, "door_yaw_deg": 0.0, "handle_side": "right"})
+    info, expert = result["info"], result["expert"]
+    assert info["termination"] == "blocked" and info["correct_outcome"]
+    assert expert.stop_reason == "door_blocked"
+    assert expert.estimates["handle_turn_deg"] < np.rad2deg(expert.params.turn_min_angle)
+    assert "push_hold_force" not in expert.estimates  # stopped before the push
+    assert abs(info["door_angle"]) < 0.01
+    assert info["peak_tool_force"] < 250.0

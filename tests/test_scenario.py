@@ -34,6 +34,7 @@ PAPER_DOOR_FIELDS = (
     "hinge_friction",
     "latch",
     "locked",
+    "handle_jammed",
     "floor_friction",
 )
 
@@ -127,6 +128,7 @@ def test_ft_bias_component_out_of_range_raises(axis: int) -> None:
         ({"handle_side": "Right"}, "handle_side"),
         ({"latch": 1}, "latch"),
         ({"locked": "no"}, "locked"),
+        ({"handle_jammed": 0}, "handle_jammed"),
         ({"ft_bias": (0.0,) * 5}, "ft_bias"),
         ({"ft_bias": (0.0,) * 7}, "ft_bias"),
         ({"ft_bias": "abcdef"}, "ft_bias"),
@@ -151,6 +153,13 @@ def test_numpy_and_int_values_are_normalised() -> None:
     assert s.ft_bias == (0.0,) * 6 and isinstance(s.ft_bias, tuple)
     assert s == Scenario(door_width=1.2, closer_stiffness=20.0)
     hash(s)
+
+
+def test_a_door_that_is_locked_or_has_a_jammed_handle_cannot_open() -> None:
+    assert Scenario().openable
+    assert not Scenario(locked=True).openable
+    assert not Scenario(handle_jammed=True).openable
+    assert Scenario(handle_jammed=True).door_parameters()["handle_jammed"] is True
 
 
 def test_frozen() -> None:

@@ -143,6 +143,27 @@ def test_locked_door_stays_shut_with_the_handle_turned() -> None:
     assert widest < 3e-3
 
 
+def test_a_jammed_handle_turns_only_its_free_play_and_the_latch_holds() -> None:
+    from hexdoor_env.scene import HANDLE_JAM_PLAY, LATCH_CAM_GAIN, LATCH_CAM_SLACK
+
+    physics = standing_physics(handle_jammed=True)
+    data = physics.data
+    axis = data.site_xpos[physics.handle_axis_site_id].copy()
+    handle_dof = physics.model.joint(C.HANDLE_HINGE).dofadr[0]
+    widest = 0.0
+    for _ in range(2000):
+        data.xfrc_applied[:] = 0.0
+        push_door_at(physics, np.array([0.0, axis[1], axis[2]]), np.array([100.0, 0.0, 0.0]))
+        data.qfrc_applied[handle_dof] = 4.0  # enough to turn a free handle to its 0.8 rad stop
+        mujoco.mj_step(physics.model, data)
+        widest = max(widest, physics.door_angle())
+    # At its stop (the soft limit gives ~0.02 rad under 4 N m), short of where the cam meets the bolt.
+    assert HANDLE_JAM_PLAY - 0.01 < physics.handle_angle() < LATCH_CAM_SLACK / LATCH_CAM_GAIN
+    assert abs(physics.bolt_retraction()) < 1e-3
+    assert widest < 3e-3
+    assert warnings_raised(data) == {}
+
+
 def test_unlatched_door_swings_open_under_a_push() -> None:
     physics = standing_physics(latch=False)
     axis = physics.data.site_xpos[physics.handle_axis_site_id].copy()
