@@ -120,21 +120,30 @@ class ExpertParams:
     # they opened.
     drop_max: float = 0.11
     rod_radius: float = DEFAULT_GEOMETRY.tool_rod_radius  # m, the robot knows its tool
+    # m above the floor, the heights a handle estimate may have: the lever handles this tool can
+    # work (0.942-1.069 m) with 2 cm to spare.  An estimate outside came from contacts that were
+    # not a neck and a lever (a low lever met by touch C tilts the door plane 19.5 deg, and the
+    # "handle" came out 0.73 m high): handle_not_found rather than a turn.
+    handle_band: tuple[float, float] = (0.92, 1.09)
     handle_neck_radius: float = 0.012  # m, assumed typical lever handle (Eq. 17 offsets)
     handle_lever_radius: float = 0.011  # m, assumed typical lever handle
     # m, a door touch this close (sideways) to the neck may land on the handle's rose
     # (escutcheon) instead of the door face: assumed rose radius 0.03 m + rod radius + margin.
     rose_clearance: float = 0.045
     turn_speed: float = 0.03  # m/s along the arc of Eq. (18)
-    turn_max_angle: float = 1.0  # rad, give up turning beyond this (the stop is felt before)
+    # rad of the estimated arc, give up turning beyond this: the model's stop is at 0.8 rad of handle
+    # turn, which the arc about the estimated axis measures as 53.8-56.4 deg (0.94-0.98 rad) on the
+    # paper suite; 1.2 rad leaves room for handles whose axis the estimate places less well.
+    turn_max_angle: float = 1.2
     end_stop_force: float = 42.0  # N, |(F_x, F_y)| that means the handle reached its end stop
     # The turn is believed only if it looks like a lever turning.  A handle that meets the end-stop
     # force before ``turn_min_angle`` of arc has not turned (jammed, or the tool is on something
     # rigid): door_blocked.  Over the second half of the arc a lever's return spring pushes back
-    # (the model's: 2 N m/rad from 0.5 rad of preload, 14-37 N at the rod's 7 cm): a median
-    # in-plane force under ``turn_spring_force`` means the tool swept the arc through air, beside a
-    # handle it mistook (low handles: 2 of 12 seeds "turned" 56-61 deg at 0-5 N, then pushed a
-    # latched door at 217-231 N until the walk-through timed out): handle_not_turned.
+    # (the model's: 2 N m/rad from 0.5 rad of preload, 14-37 N at the rod's 7 cm; 32.5-34.4 N on
+    # the paper suite): a median in-plane force under ``turn_spring_force``, checked at every step
+    # from ``turn_min_angle`` on and at the end stop, means the tool sweeps the arc through air
+    # beside a handle it mistook (low handles: 2 of 12 seeds "turned" 56-61 deg at 0-5 N, then
+    # pushed a latched door at 217-231 N until the walk-through timed out): handle_not_turned.
     turn_min_angle: float = 0.35  # rad of the estimated arc (a real turn: 0.8 rad stop, ~0.95 estimated)
     turn_spring_force: float = 8.0  # N, least median in-plane force over the arc's second half
     # N, least median in-plane force while pushing: the rod holds the lever down against its spring
@@ -190,6 +199,11 @@ class ExpertParams:
                 f"ExpertParams.turn_min_angle={self.turn_min_angle!r} rad must be in "
                 f"[0, turn_max_angle={self.turn_max_angle!r}) rad"
             )
+        low, high = self.handle_band
+        if not (np.isfinite(low) and np.isfinite(high) and 0.0 < low < high):
+            raise ValueError(
+                f"ExpertParams.handle_band={self.handle_band!r} m must be (low, high) with 0 < low < high"
+            )
         for name in ("turn_spring_force", "push_hold_force"):
             value = getattr(self, name)
             if not (np.isfinite(value) and 0.0 <= value < self.end_stop_force):
@@ -213,6 +227,12 @@ def _check_speeds(params: ExpertParams, max_speed: float) -> None:
                 f"ExpertParams.{name}={value!r} m/s must be in {low}, {max_speed:g}] m/s "
                 "(the body's speed at a full-scale action, MassDamperParams)"
             )
+
+
+def _spring_force(arc_forces: list[tuple[float, float]], turned: float) -> float:
+    """Median in-plane force (N) over the second half of an arc turned so far (0 before any step)."""
+    second_half = [force for angle, force in arc_forces if angle >= 0.5 * turned]
+    return float(np.median(second_half)) if second_half else 0.0
 
 
 class _Stop(Exception):
@@ -733,6 +753,7 @@ class ExpertPolicy:
                     travelled += float((f_pos - self.aligned_start) @ (side * right))
                     break  # "the handle is not in this direction"
                 self._handle_found(side, e_prime, f_pos, lever, right, up)
+                self._check_handle_height()
                 return
         raise _Stop("handle_not_found")
 
@@ -761,6 +782,21 @@ class ExpertPolicy:
         self.lever_contact = tip_g
         self.estimates.update(handle_origin=origin.copy(), handle_side="right" if side > 0 else "left")
 
+    def _check_handle_height(self) -> None:
+        """Reject a handle estimate outside ``handle_band`` (height above the floor, gravity's up).
+
+        The odometry frame is the start pose, standing level at the home height, so the floor
+        is ``home_body_height`` below its origin.
+
+        Raises:
+            _Stop: ``handle_not_found``.
+        """
+        height = float(self.handle_origin[1]) + self.geometry.home_body_height
+        self.estimates["handle_height"] = height
+        low, high = self.params.handle_band
+        if not low <= height <= high:
+            raise _Stop("handle_not_found")
+
     def _open_door(self) -> Script:
         """Phase 4 (Eq. 18): turn the handle down to its stop, then push the door."""
         self._set_phase("open_door")
@@ -785,6 +821,11 @@ class ExpertPolicy:
             if in_plane > p.end_stop_force:
                 break
             arc_forces.append((psi0 - psi, in_plane))
+            if psi0 - psi >= p.turn_min_angle:  # from here on a lever's spring must push back
+                spring = _spring_force(arc_forces, psi0 - psi)
+                if spring < p.turn_spring_force:
+                    self.estimates["turn_spring_force"] = spring
+                    raise _Stop("handle_not_turned")
             if psi0 - psi > p.turn_max_angle:  # psi decreases as the lever turns down
                 raise _Stop("handle_end_not_felt")
             # The arc of Eq. (18): the contact point circles the handle axis, going down.
@@ -831,8 +872,7 @@ class ExpertPolicy:
         p = self.params
         if turned < p.turn_min_angle:
             raise _Stop("door_blocked")
-        second_half = [force for angle, force in arc_forces if angle >= 0.5 * turned]
-        spring = float(np.median(second_half)) if second_half else 0.0
+        spring = _spring_force(arc_forces, turned)
         self.estimates["turn_spring_force"] = spring
         if spring < p.turn_spring_force:
             raise _Stop("handle_not_turned")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -12,11 +14,17 @@ from policies.expert import ExpertParams, ExpertPolicy
 NOISELESS = {"ft_noise_std": 0.0, "lateral_offset": 0.0}
 
 
-def run_expert(scenario: dict, *, max_steps: int = 12500, stop_after_phase: str | None = None) -> dict:
+def run_expert(
+    scenario: dict,
+    *,
+    max_steps: int = 12500,
+    stop_after_phase: str | None = None,
+    params: ExpertParams | None = None,
+) -> dict:
     env = gym.make("HexDoor-v0").unwrapped
     obs, info = env.reset(seed=3, options={"scenario": scenario})
     truth = env.ground_truth()
-    expert = ExpertPolicy()
+    expert = ExpertPolicy(params)
     for _ in range(max_steps):
         action = expert.act(obs)
         if expert.stop_requested:
@@ -331,8 +339,21 @@ LOW_HANDLE_MISTAKEN = {
 }
 
 
-def test_a_turn_that_felt_no_lever_spring_stops_before_any_push() -> None:
+def test_a_handle_estimate_below_the_handle_band_is_rejected_before_any_turn() -> None:
     result = run_expert(LOW_HANDLE_MISTAKEN, max_steps=6000)
+    info, expert = result["info"], result["expert"]
+    assert info["termination"] == "blocked", info["termination"]
+    assert expert.stop_reason == "handle_not_found"
+    assert expert.estimates["handle_height"] < expert.params.handle_band[0]  # 0.73 m
+    assert [p for _, p in expert.phase_log][-1] == "stopped"
+    assert "open_door" not in [p for _, p in expert.phase_log]
+    assert abs(info["door_angle"]) < 0.01
+
+
+def test_a_turn_that_felt_no_lever_spring_stops_before_any_push() -> None:
+    # The same door with the height check opened wide: the next check, the spring, stops it.
+    params = ExpertParams(handle_band=(0.5, 1.5))
+    result = run_expert(LOW_HANDLE_MISTAKEN, max_steps=6000, params=params)
     info, expert = result["info"], result["expert"]
     assert info["termination"] == "blocked", info["termination"]
     assert expert.stop_reason == "handle_not_turned"
@@ -386,12 +407,13 @@ def test_the_end_stop_is_believed_only_after_a_lever_like_arc(
 
 def test_the_turn_and_push_checks_are_range_checked() -> None:
     for field, value, allowed in (
-        ("turn_min_angle", 1.2, r"\[0, turn_max_angle=1.0\) rad"),
-        ("turn_min_angle", -0.1, r"\[0, turn_max_angle=1.0\) rad"),
+        ("turn_min_angle", 1.3, r"\[0, turn_max_angle=1.2\) rad"),
+        ("turn_min_angle", -0.1, r"\[0, turn_max_angle=1.2\) rad"),
         ("turn_spring_force", 50.0, r"\[0, end_stop_force=42.0\) N"),
         ("push_hold_force", float("nan"), r"\[0, end_stop_force=42.0\) N"),
+        ("handle_band", (1.1, 0.9), r"0 < low < high"),
     ):
-        with pytest.raises(ValueError, match=rf"ExpertParams\.{field}={value!r} .*{allowed}"):
+        with pytest.raises(ValueError, match=rf"ExpertParams\.{field}={re.escape(repr(value))} .*{allowed}"):
             ExpertParams(**{field: value})
 
 
