@@ -374,15 +374,25 @@ def _check_names(names: Mapping[str, object], what: str) -> None:
 # ---------------------------------------------------------------------------
 Bound = float | tuple[float, ...]
 
-#: Random numbers each field consumes per sample (``ft_bias`` one per axis).
-_DRAWS: dict[str, int] = {name: (_BIAS_LEN if name == "ft_bias" else 1) for name in Scenario.field_names()}
-_SLOTS: dict[str, slice] = {}
-_offset = 0
-for _name, _n in _DRAWS.items():
-    _SLOTS[_name] = slice(_offset, _offset + _n)
-    _offset += _n
-_TOTAL_DRAWS = _offset
-del _offset, _name, _n
+#: Fields added after the first release.  They draw their random numbers after the others and
+#: only in a distribution with a uniform or choice rule for one of them, so that adding a field
+#: leaves every earlier distribution's draws, and so its episodes, as they were.
+_LATER_FIELDS: tuple[str, ...] = ("handle_jammed",)
+
+
+def _slots(names: Sequence[str]) -> tuple[dict[str, slice], int]:
+    """Each field's slice of one draw (``ft_bias`` one number per axis), and the draw's size."""
+    slots: dict[str, slice] = {}
+    offset = 0
+    for name in names:
+        n = _BIAS_LEN if name == "ft_bias" else 1
+        slots[name] = slice(offset, offset + n)
+        offset += n
+    return slots, offset
+
+
+_SLOTS, _TOTAL_DRAWS = _slots([n for n in Scenario.field_names() if n not in _LATER_FIELDS])
+_LATER_SLOTS, _LATER_DRAWS = _slots(_LATER_FIELDS)
 
 
 def _check_value(name: str, value: Any) -> None:
@@ -462,7 +472,10 @@ class ScenarioDistribution:
         Exactly the same random numbers are drawn (one ``rng.random`` call of a
         fixed size) whatever the rules and whatever is pinned; each field reads
         its own slots.  Pinned fields are drawn too and then overridden, so
-        pinning one field leaves every other field as the unpinned draw.
+        pinning one field leaves every other field as the unpinned draw.  Fields
+        added after the first release (``handle_jammed``) read a second call,
+        made only when a uniform or choice rule names one of them, so that a
+        distribution without such a rule draws what it drew before they existed.
 
         Args:
             rng: the random source; the result is a function of its state.
@@ -478,9 +491,11 @@ class ScenarioDistribution:
         pinned = dict(pinned or {})
         _check_names(pinned, "pinned field")
         u = rng.random(_TOTAL_DRAWS)
+        later = any(name in self.uniform or name in self.choice for name in _LATER_FIELDS)
+        u_later = rng.random(_LATER_DRAWS) if later else np.zeros(_LATER_DRAWS)
         values: dict[str, Any] = {}
-        for name, slots in _SLOTS.items():
-            draw = u[slots]
+        for name, slots in (*_SLOTS.items(), *_LATER_SLOTS.items()):
+            draw = u_later[slots] if name in _LATER_SLOTS else u[slots]
             if name in self.uniform:
                 lo, hi = (np.asarray(b, dtype=np.float64) for b in self.uniform[name])
                 x = lo + (hi - lo) * draw

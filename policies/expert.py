@@ -199,8 +199,8 @@ class ExpertParams:
                 f"ExpertParams.turn_min_angle={self.turn_min_angle!r} rad must be in "
                 f"[0, turn_max_angle={self.turn_max_angle!r}) rad"
             )
-        low, high = self.handle_band
-        if not (np.isfinite(low) and np.isfinite(high) and 0.0 < low < high):
+        band_low, band_high = self.handle_band
+        if not (np.isfinite(band_low) and np.isfinite(band_high) and 0.0 < band_low < band_high):
             raise ValueError(
                 f"ExpertParams.handle_band={self.handle_band!r} m must be (low, high) with 0 < low < high"
             )

@@ -390,3 +390,26 @@ def test_with_rules_moves_a_field_between_rules() -> None:
     assert "door_yaw_deg" not in dist.uniform and dist.fixed["door_yaw_deg"] == 10.0
     assert all(s.door_yaw_deg == 10.0 for s in _samples(dist, seed=0, n=10))
     json.dumps(wide_distribution().to_dict())
+
+
+def test_a_field_added_later_leaves_the_suites_draws_as_they_were() -> None:
+    # Values drawn by the code before `handle_jammed` existed (commit 4da2a0c), seed 12345: the
+    # scenario and the next number of the stream, which seeds the sensor noise of an episode.
+    for suite, noise in (("paper", 0.3), ("wide", 1.913097958116641)):
+        rng = np.random.default_rng(12345)
+        scenario = SUITES[suite].sample(rng)
+        assert scenario.door_yaw_deg == -9.800140445828191
+        assert scenario.handle_height == 1.0218946182933093
+        assert scenario.ft_noise_std == noise
+        assert not scenario.handle_jammed
+        assert int(rng.integers(2**63)) == 752577071074804832
+
+
+def test_a_rule_for_a_later_field_draws_it_without_moving_the_others() -> None:
+    plain = paper_distribution()
+    jammed = plain.with_rules(choice={"handle_jammed": (False, True)})
+    a = _samples(plain, seed=4, n=200)
+    b = _samples(jammed, seed=4, n=200)
+    assert 70 < sum(s.handle_jammed for s in b) < 130
+    # The earlier fields read the same first draw; the second draw shifts only later samples.
+    assert a[0] == b[0].replace(handle_jammed=False)
