@@ -19,7 +19,8 @@ Run ``python -m bench.bench_env [--json PATH] [--seconds S]``.  In one process, 
    the project's goal is 0.8) are reported;
 3. **paired**: the same physics without the env.  Each case is run once more, untimed, and MuJoCo's
    side of it recorded: the full physics state (with the solver's warm start) at the start of every
-   env step and the ``ctrl`` of every tick (checked to replay bit-identical to the env's run).  Then
+   env step and the ``ctrl`` of every tick (read by MuJoCo's control callback; checked to replay
+   bit-identical to the env's run).  Then
    the case's env run is timed again from its start in chunks of ``--chunk`` env steps (25: 0.1-0.2 s
    of wall time), and each chunk is paired with bare ``mj_step`` replaying exactly its ticks and with
    as many raw ticks of the standing robot, the three in an order that rotates from chunk to chunk.
@@ -31,13 +32,16 @@ Run ``python -m bench.bench_env [--json PATH] [--seconds S]``.  In one process, 
    the control layer are built (``hexdoor_env/fastpath.py``), a fourth member joins each chunk: a
    twin env stepping the same stream on the numpy reference (its physics checked against the same
    recording), for its ``env/replay`` and the kernels' speed-up, measured in the same pairs;
-4. **profile**: one more pass of each stream with timers wrapped around ``mujoco.mj_step``, the control
-   layer (``controller.plan`` and inside it the Eq. 7 rollout, the gait and the batched IK; the touch
-   reflex ``controller.stop_body``), the observation ``_get_obs`` (and inside it Eq. 5, the env's
+4. **profile**: one more pass of each stream under ``cProfile`` (around ``env.step`` only), with
+   ``mj_step`` timed by MuJoCo's own clock (``data.timer[mjTIMER_STEP]`` of the env's ``MjData``):
+   the control layer (``controller.plan`` and inside it the Eq. 7 rollout, the gait and the batched
+   IK; the touch reflex ``controller.stop_body``), the observation ``_get_obs`` (and inside it Eq. 5,
    ``StanceEstimator.estimate``) and the info ``_get_info``: microseconds per env step and share of
-   ``env.step``; "rest" is the per-tick loop of ``step`` itself (shown on its own, without the
-   ``mj_step`` calls but with the profiler's wrappers around them), the failure checks, the reward and
-   the Gymnasium wrappers;
+   ``env.step``; "rest" is the per-tick loop of ``step`` itself (shown on its own, without the time
+   inside ``mj_step`` but with the binding's call overhead), the failure checks, the reward and the
+   Gymnasium wrappers.  Nothing in the env is replaced.  The profiler's own cost (about 80 Python
+   calls per env step) is in these figures, so a bare pass of the same stream just before gives
+   ``env.step`` and everything but ``mj_step`` without it;
 5. **vector envs**: Stable-Baselines3 ``DummyVecEnv`` with one env against ``SubprocVecEnv`` with two
    worker processes (on every core the process may use, not pinned), random actions, env steps/s each
    and the speed-up, repeats interleaved.  Two workers can only run in parallel on two idle cores: on a
@@ -55,14 +59,16 @@ from __future__ import annotations
 
 import argparse
 import copy
+import cProfile
 import importlib
+import inspect
 import os
 import platform
+import pstats
 import statistics
 import sys
 import time
-from collections.abc import Callable, Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -164,6 +170,7 @@ def raw_run(env: Any, steps: int) -> float:
 # The replay restores the warm start too: without it the solver starts from a stale guess and the
 # replayed physics is not the env's.
 REPLAY_STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS | mujoco.mjtState.mjSTATE_WARMSTART
+_STEP_TIMER = mujoco.mjtTimer.mjTIMER_STEP
 
 
 @dataclass
@@ -179,17 +186,32 @@ class Recording:
         return sum(len(rows) for _, _, rows in self.steps)
 
 
+def _physics_clock(data: Any) -> tuple[float, int]:
+    """MuJoCo's own account of ``mj_step`` on ``data`` so far: seconds inside it and calls.
+
+    ``data.timer[mjTIMER_STEP]``, which mujoco >= 4 fills with its built-in clock (older versions
+    only with a clock callback: the seconds then stay 0, the calls still count).
+    """
+    timer = data.timer[_STEP_TIMER]
+    return float(timer.duration), int(timer.number)
+
+
 def record_case(case: EnvCase, steps: int) -> Recording:
-    """Run ``steps`` env steps of a case from its start (as :func:`env_run` does) and record its physics."""
+    """Run ``steps`` env steps of a case from its start (as :func:`env_run` does) and record its physics.
+
+    Each tick's ``ctrl`` is read by MuJoCo's control callback (``mujoco.set_mjcb_control``, installed
+    around each ``env.step`` only), which MuJoCo calls once in every ``mj_step``; the env itself is not
+    touched.  The callback also runs in an ``mj_forward``, so each step's rows are checked against its
+    ``mj_step`` count (:func:`_physics_clock`); RuntimeError if they differ.
+    """
     env = case.env
     rng = case.start()
-    original = mujoco.mj_step
     rows: list[FloatArray] = []
 
-    def recording_step(model: Any, data: Any) -> None:
+    def record_ctrl(model: Any, data: Any) -> None:
         rows.append(np.array(data.ctrl))
-        original(model, data)
 
+    previous = mujoco.get_mjcb_control()
     recording = Recording(steps=[], ends=[])
     for _ in range(steps):
         physics = env.unwrapped.physics
@@ -197,11 +219,15 @@ def record_case(case: EnvCase, steps: int) -> Recording:
         start = np.empty(mujoco.mj_stateSize(model, REPLAY_STATE))
         mujoco.mj_getState(model, data, start, REPLAY_STATE)
         rows.clear()
-        mujoco.mj_step = recording_step  # the env looks mj_step up in its module on every step
+        _, calls_before = _physics_clock(data)
+        mujoco.set_mjcb_control(record_ctrl)
         try:
             _, _, terminated, truncated, _ = env.step(case.action(rng))
         finally:
-            mujoco.mj_step = original
+            mujoco.set_mjcb_control(previous)
+        ticks = _physics_clock(data)[1] - calls_before
+        if len(rows) != ticks:
+            raise RuntimeError(f"recorded {len(rows)} ctrl rows for {ticks} mj_step calls in one env step")
         end = np.empty_like(start)
         mujoco.mj_getState(model, data, end, REPLAY_STATE)
         recording.steps.append((model, start, np.array(rows).reshape(len(rows), model.nu)))
@@ -408,135 +434,138 @@ def env_run(case: EnvCase, steps: int) -> dict[str, float]:
     }
 
 
-class _Timers:
-    """Cumulative wall time and call counts of wrapped callables."""
-
-    def __init__(self) -> None:
-        self.seconds: dict[str, float] = {}
-        self.calls: dict[str, int] = {}
-
-    def wrap(self, label: str, func: Callable[..., Any]) -> Callable[..., Any]:
-        self.seconds.setdefault(label, 0.0)
-        self.calls.setdefault(label, 0)
-        clock = time.perf_counter
-
-        def timed(*args: Any, **kwargs: Any) -> Any:
-            t0 = clock()
-            try:
-                return func(*args, **kwargs)
-            finally:
-                self.seconds[label] += clock() - t0
-                self.calls[label] += 1
-
-        return timed
-
-
-@contextmanager
-def _patched(targets: Sequence[tuple[object, str, str]], timers: _Timers) -> Iterator[list[str]]:
-    """Replace ``obj.attr`` by a timed wrapper for each ``(obj, attr, label)`` that exists; undo after.
-
-    Module attributes (``mujoco.mj_step``, ``kinematics.inverse_kinematics_batch``) are looked up at
-    call time by the env, so wrapping them in their module reaches every call; methods are wrapped on
-    the instance.  Returns the labels that could be wrapped (a renamed function is skipped, not fatal).
-    """
-    undo: list[tuple[object, str, Any, bool]] = []
-    labels = []
-    try:
-        for obj, attr, label in targets:
-            if not hasattr(obj, attr):
-                continue
-            had_own = attr in getattr(obj, "__dict__", {})
-            original = getattr(obj, attr)
-            undo.append((obj, attr, original, had_own))
-            setattr(obj, attr, timers.wrap(label, original))
-            labels.append(label)
-        yield labels
-    finally:
-        for obj, attr, original, had_own in reversed(undo):
-            if had_own:
-                setattr(obj, attr, original)
-            else:
-                delattr(obj, attr)  # an instance attribute shadowing the class's method
-
-
 _TICK_LOOP = "rest/tick loop without mj_step"
 
 
-def profile_run(case: EnvCase, steps: int) -> dict[str, Any]:
-    """Where one env step's time goes (us per env step and share of ``env.step``), for one case."""
-    from hexdoor_env import door_env, kinematics
+def _profile_targets(unwrapped: Any) -> list[tuple[str, Any]]:
+    """``(label, function)`` of the parts of an env step the profile reports; ``"a/b"`` is part of ``"a"``.
 
+    The functions are only looked up (by the class, for the env's methods), never replaced; one
+    that is absent (renamed) is None and its row is left out.
+    """
+    from hexdoor_env import kinematics
+
+    controller = unwrapped.controller
+    env_class = type(unwrapped)
+    # Eq. 5: the env's warm-started StanceEstimator, or body_pose_from_stance in older envs
+    estimator = getattr(kinematics, "StanceEstimator", None)
+    eq5 = getattr(estimator, "estimate", None) or getattr(kinematics, "body_pose_from_stance", None)
+    return [
+        ("controller.plan", controller.plan),
+        ("controller.plan/mass_damper.rollout", controller.body.rollout),
+        ("controller.plan/gait.plan", controller.gait.plan),
+        # inside plan and stop_body (the touch reflex re-plans the rest of the step)
+        ("controller.plan/inverse_kinematics_batch (+ stop_body)", kinematics.inverse_kinematics_batch),
+        ("controller.stop_body", controller.stop_body),
+        ("_get_obs", getattr(env_class, "_get_obs", None)),
+        ("_get_obs/body_pose (Eq. 5)", eq5),
+        ("_get_info", getattr(env_class, "_get_info", None)),
+        # the per-tick loop around mj_step (reported without mj_step, inside "rest")
+        (_TICK_LOOP, getattr(env_class, "_run_ticks", None)),
+    ]
+
+
+def _profile_key(function: Any) -> tuple[str, int, str] | None:
+    """The key of a Python function (or bound method) in cProfile's rows, None for anything else."""
+    function = inspect.unwrap(getattr(function, "__func__", function))
+    code = getattr(function, "__code__", None)
+    return None if code is None else cProfile.label(code)
+
+
+@dataclass
+class _Pass:
+    """One pass of a case's stream: wall seconds inside ``env.step``, and MuJoCo's ``mj_step`` account."""
+
+    step_wall: float = 0.0
+    physics_seconds: float = 0.0
+    physics_calls: int = 0
+    resets: int = 0
+
+
+def _profile_pass(case: EnvCase, steps: int, profiler: cProfile.Profile | None) -> _Pass:
+    """``steps`` env steps of a case from its start; ``profiler`` (if any) on around each ``env.step``."""
     env = case.env
     unwrapped = env.unwrapped
-    controller = unwrapped.controller
     rng = case.start()
-    timers = _Timers()
-    estimator = getattr(unwrapped, "_estimator", None)
-    eq5_label = "_get_obs/body_pose (Eq. 5)"
-    eq5 = (
-        (estimator, "estimate", eq5_label)
-        if estimator
-        else (door_env.kinematics, "body_pose_from_stance", eq5_label)
-    )
-    # (object, attribute, label); "a/b" is part of "a".
-    targets: list[tuple[object, str, str]] = [
-        (mujoco, "mj_step", "mj_step"),
-        (controller, "plan", "controller.plan"),
-        (controller.body, "rollout", "controller.plan/mass_damper.rollout"),
-        (controller.gait, "plan", "controller.plan/gait.plan"),
-        # inside plan and stop_body (the touch reflex re-plans the rest of the step)
-        (kinematics, "inverse_kinematics_batch", "controller.plan/inverse_kinematics_batch (+ stop_body)"),
-        (controller, "stop_body", "controller.stop_body"),
-        (unwrapped, "_get_obs", "_get_obs"),
-        # Eq. 5: the env's warm-started StanceEstimator, or body_pose_from_stance in older envs
-        eq5,
-        (unwrapped, "_get_info", "_get_info"),
-        # the per-tick loop around mj_step (reported without mj_step, inside "rest")
-        (unwrapped, "_run_ticks", _TICK_LOOP),
-    ]
-    step_wall = 0.0
-    resets = 0
-    with _patched(targets, timers) as labels:
-        for _ in range(steps):
-            action = case.action(rng)
-            t0 = time.perf_counter()
-            _, _, terminated, truncated, _ = env.step(action)
-            step_wall += time.perf_counter() - t0
-            if terminated or truncated:
-                # The reset's own mj_step calls (the 0.3 s settle) must not count as step time.
-                saved = dict(timers.seconds), dict(timers.calls)
-                env.reset(options=case.reset_options())
-                timers.seconds, timers.calls = saved
-                resets += 1
+    out = _Pass()
+    for _ in range(steps):
+        action = case.action(rng)
+        data = unwrapped.data  # a reset may compile another door: the data of this step
+        seconds_before, calls_before = _physics_clock(data)
+        if profiler is not None:
+            profiler.enable()
+        t0 = time.perf_counter()
+        _, _, terminated, truncated, _ = env.step(action)
+        out.step_wall += time.perf_counter() - t0
+        if profiler is not None:
+            profiler.disable()
+        seconds_after, calls_after = _physics_clock(data)
+        out.physics_seconds += seconds_after - seconds_before
+        out.physics_calls += calls_after - calls_before
+        if terminated or truncated:
+            env.reset(options=case.reset_options())  # its settle ticks are outside both clocks
+            out.resets += 1
+    return out
+
+
+def profile_run(case: EnvCase, steps: int) -> dict[str, Any]:
+    """Where one env step's time goes (us per env step and share of ``env.step``), for one case.
+
+    Two more passes of the case's stream, nothing in the env replaced.  In both, ``mj_step`` is timed
+    by MuJoCo itself, ``data.timer[mjTIMER_STEP]`` of the env's ``MjData`` over each step
+    (:func:`_physics_clock`: the time inside the physics, without the binding's call overhead, which
+    stays in the tick loop).  The first pass runs bare: ``unprofiled`` holds its ``env.step`` and
+    everything but ``mj_step``.  In the second ``cProfile`` runs around each ``env.step`` (not
+    around the resets; ``builtins=False``, so a C call counts in its Python caller) and gives the
+    cumulative time and calls of each function of :func:`_profile_targets`: ``parts``, as shares of
+    that pass's ``env.step`` (the profiler's own cost included).
+    """
+    bare = _profile_pass(case, steps, None)
+    profiler = cProfile.Profile(builtins=False)
+    run = _profile_pass(case, steps, profiler)
+    rows = pstats.Stats(profiler).stats  # key -> (primitive calls, calls, own s, cumulative s, callers)
+    seconds = {"mj_step": run.physics_seconds}
+    calls = {"mj_step": run.physics_calls}
+    for label, function in _profile_targets(case.env.unwrapped):
+        key = _profile_key(function)
+        if key is None:
+            continue
+        _, n_calls, _, cumulative, _ = rows.get(key, (0, 0, 0.0, 0.0, {}))  # no row: never called
+        seconds[label], calls[label] = float(cumulative), int(n_calls)
 
     def part(seconds: float, calls: int) -> dict[str, float]:
         return {
             "us_per_env_step": 1e6 * seconds / steps,
-            "fraction_of_step": seconds / step_wall,
+            "fraction_of_step": seconds / run.step_wall,
             "calls_per_env_step": calls / steps,
             "us_per_call": 1e6 * seconds / max(calls, 1),
         }
 
     # The tick loop contains the mj_step calls and the touch reflex: only its own time counts,
     # shown under "rest".
-    loop = [label for label in labels if label == _TICK_LOOP]
-    for label in loop:
-        timers.seconds[label] -= timers.seconds.get("mj_step", 0.0)
-        timers.seconds[label] -= timers.seconds.get("controller.stop_body", 0.0)
-    labels = [label for label in labels if label != _TICK_LOOP]
+    if _TICK_LOOP in seconds:
+        seconds[_TICK_LOOP] -= seconds["mj_step"] + seconds.get("controller.stop_body", 0.0)
+    labels = [label for label in seconds if label != _TICK_LOOP]
     top = [label for label in labels if "/" not in label]
-    parts = {label: part(timers.seconds[label], timers.calls[label]) for label in labels}
-    parts["rest"] = part(step_wall - sum(timers.seconds[label] for label in top), steps)
-    for label in loop:
-        parts[label] = part(timers.seconds[label], timers.calls[label])
-    overhead = step_wall - timers.seconds.get("mj_step", 0.0)
+    parts = {label: part(seconds[label], calls[label]) for label in labels}
+    parts["rest"] = part(run.step_wall - sum(seconds[label] for label in top), steps)
+    if _TICK_LOOP in seconds:
+        parts[_TICK_LOOP] = part(seconds[_TICK_LOOP], calls[_TICK_LOOP])
+    overhead = run.step_wall - run.physics_seconds
+    bare_overhead = bare.step_wall - bare.physics_seconds
     return {
         "steps": steps,
-        "episodes_ended": resets,
-        "us_per_env_step": 1e6 * step_wall / steps,
+        "episodes_ended": run.resets,
+        "us_per_env_step": 1e6 * run.step_wall / steps,
         "overhead_us_per_env_step": 1e6 * overhead / steps,
-        "overhead_fraction": overhead / step_wall,
+        "overhead_fraction": overhead / run.step_wall,
         "parts": parts,
+        "unprofiled": {
+            "us_per_env_step": 1e6 * bare.step_wall / steps,
+            "mj_step_us_per_call": 1e6 * bare.physics_seconds / max(bare.physics_calls, 1),
+            "overhead_us_per_env_step": 1e6 * bare_overhead / steps,
+            "overhead_fraction": bare_overhead / bare.step_wall,
+        },
     }
 
 
@@ -680,7 +709,7 @@ def print_report(result: dict[str, Any]) -> None:
                 f"{_with_quartiles(case, 'speedup_over_reference', 'x'):>24s}"
             )
 
-    print("\nper-part profile of one env step (us per env step, % of env.step)")
+    print("\nper-part profile of one env step under cProfile (us per env step, % of env.step)")
     names = list(result["profile"])
     labels: list[str] = []
     for name in names:
@@ -707,6 +736,20 @@ def print_report(result: dict[str, Any]) -> None:
     row = f"{'everything but mj_step':44s}"
     for name in names:
         p = result["profile"][name]
+        row += f"{p['overhead_us_per_env_step']:10.0f} {100 * p['overhead_fraction']:6.1f} % "
+    print(row)
+    print("the same stream without the profiler (mj_step by MuJoCo's clock):")
+    row = f"{'  env.step':44s}"
+    for name in names:
+        row += f"{result['profile'][name]['unprofiled']['us_per_env_step']:10.0f}{'':10s}"
+    print(row)
+    row = f"{'  mj_step us per call':44s}"
+    for name in names:
+        row += f"{result['profile'][name]['unprofiled']['mj_step_us_per_call']:10.1f}{'':10s}"
+    print(row)
+    row = f"{'  everything but mj_step':44s}"
+    for name in names:
+        p = result["profile"][name]["unprofiled"]
         row += f"{p['overhead_us_per_env_step']:10.0f} {100 * p['overhead_fraction']:6.1f} % "
     print(row)
 

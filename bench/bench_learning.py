@@ -48,8 +48,8 @@ _TASK = {"HexDoorLocateHandleGuarded-v0": "locate_handle", "HexDoorLocateDoorGua
 def bench_decision_envs(episodes: int, first_seed: int = 7000) -> dict[str, Any]:
     """Section 1: the scripted search on each decision-level env, the expert on its 50 Hz env."""
     import hexdoor_env  # noqa: F401  (registers the ids)
-    from eval.harness import _warm_start
     from policies.expert import ExpertPolicy
+    from policies.expert_warm_start import warm_start
     from policies.guarded_search import GuardedSearchPolicy
 
     out: dict[str, Any] = {}
@@ -79,7 +79,7 @@ def bench_decision_envs(episodes: int, first_seed: int = 7000) -> dict[str, Any]
         for seed in range(first_seed, first_seed + episodes):
             expert = ExpertPolicy()
             obs, info = base_env.reset(seed=seed)
-            _warm_start(expert, base_env.unwrapped, obs)
+            warm_start(expert, base_env.unwrapped, obs)
             t0 = float(info["sim_time"])
             done = False
             while not done:

@@ -35,6 +35,7 @@ from eval.output import VideoWriter, to_jsonable
 from eval.records import CRASH, TERMINAL_PHASES, TIMEOUT, EpisodeRecord
 from eval.stats import estimation_errors
 from hexdoor_env.scenario import SUITES
+from policies.expert_warm_start import warm_start
 
 #: Rendered frame period in env steps: every 10th 20 ms step, played at 25 fps (a 5x time-lapse:
 #: software rendering costs ~0.1 s a frame, and an expert episode lasts 2-3 minutes).
@@ -83,7 +84,7 @@ def run_episode(
         env_id: ``HexDoor-v0`` or a phase env (``HexDoorLocateHandle-v0``,
             ``HexDoorLocateDoor-v0``).  Where the env starts mid-task (its
             ``expert_start_phase``), a policy with ``warm_start`` (the expert) is resumed in
-            that phase with the env's ``expert_handover()`` and ``expert_overrides``.
+            that phase by :func:`policies.expert_warm_start.warm_start`.
 
     Returns:
         :meth:`EpisodeRecord.to_dict <eval.records.EpisodeRecord.to_dict>` of the episode's
@@ -153,7 +154,7 @@ def _start(ep: _Episode, rec: EpisodeRecord, seed: int) -> tuple[NDArray[Any], M
     base = ep.env.unwrapped
     ep.policy.reset()
     obs, ep.info = ep.env.reset(seed=seed)
-    _warm_start(ep.policy, base, obs)
+    warm_start(ep.policy, base, obs)
     rec.scenario = ep.info["scenario"]
     truth = base.ground_truth()  # before anything moves: the door shut, the handle at rest
     rec.ground_truth = {
@@ -298,15 +299,6 @@ def _ending_phase(timeline: Sequence[Sequence[Any]]) -> str | None:
         if phase not in TERMINAL_PHASES:
             return phase
     return phases[-1] if phases else None
-
-
-def _warm_start(policy: Any, base: Any, obs: NDArray[Any]) -> None:
-    """Resume a warm-startable policy in the phase a phase env starts in (no-op for ``HexDoor-v0``)."""
-    phase = str(getattr(base, "expert_start_phase", "locate_door"))
-    if phase == "locate_door" or not hasattr(policy, "warm_start"):
-        return
-    overrides = dict(getattr(base, "expert_overrides", None) or {})
-    policy.warm_start(phase, obs, base.expert_handover(), **overrides)
 
 
 def _trace_row(t: float, phase: str, obs: NDArray[Any], info: Mapping[str, Any]) -> dict[str, Any]:

@@ -45,7 +45,6 @@ from typing import Any
 
 from eval.episode import VIDEO_FPS, VIDEO_SIZE, VIDEO_STEP_STRIDE, _run_job, run_episode
 from eval.episode import _phase_name as _phase_name
-from eval.episode import _warm_start as _warm_start
 from eval.loading import (
     DEFAULT_ENV_ID,
     Policy,

@@ -418,9 +418,9 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
         """The inner env's ground truth (for scoring only)."""
         return self.inner.ground_truth()
 
-    def expert_handover(self) -> dict[str, FloatArray]:
-        """The inner env's hand-over for a warm-started expert (``locate_handle`` only)."""
-        return self.inner.expert_handover()  # type: ignore[union-attr]
+    def handover(self) -> dict[str, FloatArray]:
+        """The inner env's hand-over of its start state (``locate_handle`` only; see its ``handover()``)."""
+        return self.inner.handover()  # type: ignore[union-attr]
 
     def declare_blocked(self) -> None:
         """The policy's safe stop: the next move ends the episode ``blocked``."""

@@ -70,13 +70,11 @@ FloatArray = NDArray[np.float64]
 LOCATE_HANDLE_ID = "HexDoorLocateHandle-v0"
 LOCATE_DOOR_ID = "HexDoorLocateDoor-v0"
 #: Horizons (20 ms steps).  LocateHandle: 240 s.  The expert searches right first, in
-#: touch-and-slide cycles at 4 cm/s (~1.6 cm/s on average with the touches), out to its
-#: ``search_range``, then goes back and searches left: measured 41 s for a handle 0.56 m to
-#: its right, 93 s for 1.47 m right, 149 s for 0.36 m left (after the 1.55 m right search);
-#: a handle 1.5 m to its left needs ~210 s.
+#: touch-and-slide cycles at 4 cm/s (~1.6 cm/s on average with the touches), out to just beyond
+#: the farthest handle (``handle_distance``), then goes back and searches left: measured 41 s
+#: for a handle 0.56 m to its right, 93 s for 1.47 m right, 149 s for 0.36 m left (after the
+#: 1.55 m right search); a handle 1.5 m to its left needs ~210 s.
 LOCATE_HANDLE_STEPS = 12000
-#: The expert's search must reach the farthest handle the env places (``handle_distance``).
-_HANDLE_SEARCH_MARGIN = 0.05  # m
 #: LocateDoor: 80 s.  The expert's three touches at 2-3 cm/s take 40-65 s (measured: third
 #: touch at 41 s for a -45 deg door, ~50 s at 20 deg, 64 s at +45 deg), so 1500 steps would
 #: cut the reference policy off.
@@ -493,11 +491,13 @@ class HexDoorLocateHandleEnv(_PhaseEnv):
     = 12000 (240 s: the expert, searching right first, needs ~210 s for a handle 1.5 m to its
     left; see ``LOCATE_HANDLE_STEPS``).
 
-    ## The expert on this env
-    ``expert_overrides`` holds the :class:`~policies.expert.ExpertParams` fields the expert
-    needs here (the evaluation harness and ``train/residual.py`` apply them when they
-    warm-start it): a ``search_range`` that reaches the farthest handle (the paper's door
-    needs only 0.85 m) and a matching ``locate_handle`` timeout.
+    ## Hand-over
+    ``expert_start_phase`` (``"locate_handle"``) names where in the door task this phase
+    starts, and :meth:`handover` gives the state the earlier phases would leave behind (the
+    door plane in the odometry frame, from ground truth), for a policy that carries such state
+    on.  The env has no settings for any particular policy: how the paper's expert resumes
+    here, and the parameters it needs for the farther handles, are in
+    ``policies/expert_warm_start.py``.
 
     ## Arguments
     | argument | default | meaning |
@@ -515,7 +515,8 @@ class HexDoorLocateHandleEnv(_PhaseEnv):
     - v0: first release.
     """
 
-    #: Where the expert's state machine resumes in this phase (see ``train/residual.py``).
+    #: The phase of the door task this env starts in: after the door's measurement and the
+    #: alignment (the expert's state machine resumes there: ``policies/expert_warm_start.py``).
     expert_start_phase = "locate_handle"
 
     def __init__(
@@ -555,11 +556,6 @@ class HexDoorLocateHandleEnv(_PhaseEnv):
         if not 0.0 <= lo <= hi:
             raise ValueError(f"handle_distance={handle_distance!r} must be (low, high) with 0 <= low <= high")
         self.handle_distance = (lo, hi)
-        horizon_s = LOCATE_HANDLE_STEPS * frame_skip * 1e-3
-        self.expert_overrides: dict[str, Any] = {
-            "search_range": hi + _HANDLE_SEARCH_MARGIN,
-            "phase_timeout": {"locate_handle": horizon_s},
-        }
         self.approach = tuple(approach)
         if not self.approach or not set(self.approach) <= {"lever", "neck"}:
             raise ValueError(f"approach={approach!r} must name 'lever' and/or 'neck'")
@@ -617,15 +613,21 @@ class HexDoorLocateHandleEnv(_PhaseEnv):
         y = y_handle + sign * (a + (b - a) * u)
         return float(np.clip(y, lim_lo, lim_hi))
 
-    def expert_handover(self) -> dict[str, FloatArray]:
-        """What phases 1-2 of the expert would know here: the door plane in the odometry frame.
+    def handover(self) -> dict[str, FloatArray]:
+        """The state this phase starts from, as the earlier phases (measure, align) would leave it.
 
-        ``door_normal`` (unit, pointing at the robot) and ``door_point`` (a point of the
-        robot-side door plane), from ground truth: a perfect phase 1.  For warm-starting the
-        expert inside a residual policy (``train/residual.py``); never part of the observation.
+        ``door_normal_start`` (unit normal of the door plane, pointing at the robot) and
+        ``door_point_start`` (a point of the robot-side door plane), in this episode's odometry
+        frame (the robot's start frame), as :meth:`ground_truth` gives them: a perfect
+        measurement of the door.  For a policy that carries such state on from the earlier
+        phases (``policies/expert_warm_start.py`` resumes the expert with it); never part of
+        the observation.
         """
         truth = self.ground_truth()
-        return {"door_normal": truth["door_normal_start"], "door_point": truth["door_point_start"]}
+        return {
+            "door_normal_start": truth["door_normal_start"],
+            "door_point_start": truth["door_point_start"],
+        }
 
     # -- task ----------------------------------------------------------------------
     def _handle_state(self) -> tuple[HandleFrame, FloatArray, FloatArray]:

@@ -27,16 +27,16 @@ def direct_rollout(seed: int, horizon: int = HORIZON, env_id: str = ENV_ID) -> d
     """The expert's episode without Minari: as eval/harness.py runs it (warm start included)."""
     import gymnasium as gym
 
-    from eval.harness import _warm_start
     from hexdoor_env.scenario import SUITES
     from policies.expert import ExpertPolicy
+    from policies.expert_warm_start import warm_start
 
     env = gym.make(env_id, scenario_distribution=SUITES[SUITE], max_episode_steps=horizon)
     try:
         policy = ExpertPolicy()
         policy.reset()
         obs, _ = env.reset(seed=seed)
-        _warm_start(policy, env.unwrapped, obs)
+        warm_start(policy, env.unwrapped, obs)
         observations, actions, rewards, terms, truncs = [obs], [], [], [], []
         while True:
             action = policy.act(obs)

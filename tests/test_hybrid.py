@@ -13,6 +13,7 @@ import hexdoor_env  # noqa: F401  (registers the envs)
 from hexdoor_env.door_env import OBSERVATION_STRUCTURE
 from hexdoor_env.frames import rot_x, rot_y, rot_z
 from policies.expert import ExpertPolicy
+from policies.expert_warm_start import expert_handover
 from train.hybrid import HybridPolicy, observation_in_frame
 from train.residual import ResidualExpertWrapper
 
@@ -83,7 +84,7 @@ def test_pure_expert_outside_the_phase_and_corrected_inside(tmp_path: Path) -> N
     # In the learned phase the untrained model's correction changes the action.
     env = gym.make("HexDoorLocateHandle-v0")
     obs, _ = env.reset(seed=5)
-    handover = env.unwrapped.expert_handover()  # type: ignore[attr-defined]
+    handover = expert_handover(env)
     hybrid.warm_start("locate_handle", obs, handover)
     reference.warm_start("locate_handle", obs, handover)
     differ = 0
@@ -103,7 +104,7 @@ def test_the_shipped_residual_model_drives_the_handle_phase() -> None:
     assert hybrid.vecnormalize is not None and hybrid.scale == pytest.approx(0.3)
     env = gym.make("HexDoorLocateHandle-v0")
     obs, _ = env.reset(seed=0)
-    hybrid.warm_start("locate_handle", obs, env.unwrapped.expert_handover())  # type: ignore[attr-defined]
+    hybrid.warm_start("locate_handle", obs, expert_handover(env))
     for _ in range(3):
         action = hybrid.act(obs)
         assert action.shape == (6,) and np.all(np.abs(action) <= 1.0)

@@ -177,12 +177,13 @@ def test_locate_handle_success_fires_at_the_lever_and_not_before() -> None:
     """The expert, warm-started where its alignment ends, finds the lever; success fires there."""
     from train.residual import start_expert_at
     from policies.expert import ExpertPolicy
+    from policies.expert_warm_start import expert_handover
 
     env = make(LOCATE_HANDLE_ID)
     obs, info = env.reset(seed=0, options={"scenario": {"handle_side": "right", "lateral_offset": 0.0}})
     assert info["handle_offset"] == pytest.approx(-0.5)  # 0.5 m to the right: the expert looks there first
     expert = ExpertPolicy()
-    start_expert_at(expert, env.expert_start_phase, obs, env.expert_handover())
+    start_expert_at(expert, env.expert_start_phase, obs, expert_handover(env))
     poses = []
     for _ in range(2500):
         obs, _, terminated, truncated, info = env.step(expert.act(obs))

@@ -8,7 +8,7 @@ Examples::
 
 Each episode runs exactly as :func:`eval.harness.run_episode` runs it: ``gym.make(env_id,
 scenario_distribution=SUITES[suite], max_episode_steps=...)``, ``reset(seed=s)``, then on a
-phase env the expert is warm-started by :func:`eval.harness._warm_start`; a policy that
+phase env the expert is warm-started by :func:`policies.expert_warm_start.warm_start`; a policy that
 requests its safe stop has ``declare_blocked()`` called before the next step (unless the
 env was made with ``stop_action``, where the expert's 7th action component stops it).
 Episode ``i`` uses seed ``seed + i``.
@@ -358,8 +358,9 @@ def record_episode(job: Mapping[str, Any], policy_factory: Callable[[], Any] | N
     traceback) and, for ``"ok"``, ``data_path``.  Never raises; a crashed episode leaves no
     dataset behind.
     """
-    from eval.harness import _phase_name, _warm_start, load_policy
+    from eval.harness import _phase_name, load_policy
     from hexdoor_env.scenario import SUITES
+    from policies.expert_warm_start import warm_start
 
     t0 = time.perf_counter()
     seed = int(job["seed"])
@@ -392,7 +393,7 @@ def record_episode(job: Mapping[str, Any], policy_factory: Callable[[], Any] | N
 
             def after_reset(obs: Any) -> None:
                 policy.reset()
-                _warm_start(policy, base, obs)
+                warm_start(policy, base, obs)
 
             wrapped = DemoInfoProjection(
                 env,

@@ -16,9 +16,11 @@ observations, so the observation stays sensor-only.
 
 Where an env starts mid-task (``expert_start_phase`` on the env, e.g. ``"locate_handle"``
 for ``HexDoorLocateHandle-v0``), the expert is warm-started in that phase with the
-env's ``expert_handover()`` (the door plane a perfect phase 1 would have measured):
-:func:`start_expert_at`.  When the expert asks for a safe stop, the wrapper calls
-``declare_blocked()`` on the env, as the evaluation harness does.
+hand-over and the parameter overrides of :mod:`policies.expert_warm_start` (the door
+plane a perfect phase 1 would have measured, from the env's ``handover()``; a search
+that reaches the env's farthest handle): :func:`start_expert_at`.  When the expert asks
+for a safe stop, the wrapper calls ``declare_blocked()`` on the env, as the evaluation
+harness does.
 
 :class:`ResidualPolicy` runs a trained residual model with the expert behind the
 harness's policy interface (``reset``/``act``/``phase``/``stop_requested``), for
@@ -42,6 +44,7 @@ from numpy.typing import NDArray
 
 from hexdoor_env.geometry import DEFAULT_GEOMETRY
 from policies.expert import ExpertParams, ExpertPolicy
+from policies.expert_warm_start import expert_handover, expert_overrides, start_phase
 
 __all__ = ["DEFAULT_SCALE", "ResidualExpertWrapper", "ResidualPolicy", "start_expert_at"]
 
@@ -73,7 +76,7 @@ class ResidualExpertWrapper(gym.Wrapper[FloatArray, NDArray[np.float32], FloatAr
 
     Args:
         env: a hexdoor env (its ``unwrapped`` may name ``expert_start_phase`` and offer
-            ``expert_handover()``).
+            ``handover()``: :mod:`policies.expert_warm_start`).
         scale: weight of the correction (action units per unit of correction).
         expert_params: the expert's parameters (default :class:`ExpertParams`).
         observe_expert_action: append the expert's proposed action to the observation.
@@ -100,7 +103,7 @@ class ResidualExpertWrapper(gym.Wrapper[FloatArray, NDArray[np.float32], FloatAr
             geometry=getattr(base, "geometry", DEFAULT_GEOMETRY),
             step_dt=float(getattr(base, "frame_skip", 20)) * 1e-3,
         )
-        self.start_phase = str(getattr(base, "expert_start_phase", "locate_door"))
+        self.start_phase = start_phase(base)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)
         inner = env.observation_space
         assert isinstance(inner, spaces.Box)
@@ -120,11 +123,8 @@ class ResidualExpertWrapper(gym.Wrapper[FloatArray, NDArray[np.float32], FloatAr
     ) -> tuple[FloatArray, dict[str, Any]]:
         """Reset the env and the expert (warm-started where the env starts mid-task)."""
         obs, info = self.env.reset(seed=seed, options=options)
-        handover = None
-        if self.start_phase != "locate_door":
-            handover = self.env.unwrapped.expert_handover()  # type: ignore[attr-defined]
-        overrides = dict(getattr(self.env.unwrapped, "expert_overrides", None) or {})
-        start_expert_at(self.expert, self.start_phase, obs, handover, **overrides)
+        base = self.env.unwrapped
+        start_expert_at(self.expert, self.start_phase, obs, expert_handover(base), **expert_overrides(base))
         self._expert_action = np.asarray(self.expert.act(obs), dtype=np.float64)
         info["expert_phase"] = self.expert.phase
         info["expert_action"] = self._expert_action.copy()
