@@ -24,6 +24,7 @@ from hexdoor_env.ft_sensor import FTSensorModel, SensorReadout, contact_wrench_f
 from hexdoor_env.gait import GaitParams
 from hexdoor_env.geometry import DEFAULT_GEOMETRY, RobotGeometry
 from hexdoor_env.physics import HexdoorPhysics
+from hexdoor_env.memory import release_freed_memory
 from hexdoor_env.scenario import Scenario, ScenarioDistribution, paper_distribution, pinned_from_reset_options
 from hexdoor_env.scene import WALL_THICKNESS, build_scene
 
@@ -496,12 +497,17 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
         key = tuple(sorted(door.items()))
         model = self._models.get(key)
         if model is None:
-            if len(self._models) > 16:
+            dropped = len(self._models) > 16
+            if dropped:
                 self._models.clear()
             model = build_scene(geometry=self.geometry, **door)
             self._models[key] = model
+        else:
+            dropped = False
         if self.physics is None or self.physics.model is not model:
             self.physics = HexdoorPhysics(model)
+        if dropped:  # the dropped models and the MjData just replaced are freed now
+            release_freed_memory()
         physics = self.physics
         data = physics.data
         mujoco.mj_resetDataKeyframe(model, data, model.key(C.HOME_KEY).id)

@@ -63,6 +63,10 @@ BOLT_STROKE = 0.02  # m
 LATCH_CAM_GAIN = 0.025  # m of bolt retraction per rad of handle turn
 LATCH_CAM_SLACK = 0.0035  # m, handle free play before the cam engages the bolt
 ROBOT_START_DISTANCE = 0.30  # m, tool tip to door plane in the home keyframe
+# MjData's arena (contacts and constraint rows).  Full expert episodes use at most ~0.14 MB of
+# it (paper seeds 1000-1001, `maxuse_arena`); 4 MB leaves 28x that, where the former 20 MB made
+# every new door's MjData cost 20 MB and a reset soak's RSS climb (bench/bench_memory.py).
+ARENA_MEMORY = "4M"
 DOOR_CLEARANCE = 0.04  # m, total lateral clearance the robot needs beyond its width and the leaf
 
 
@@ -221,7 +225,7 @@ class _SceneWriter:
             '  <compiler angle="radian" autolimits="true"/>',
             f'  <option timestep="{TIMESTEP}" integrator="implicitfast" solver="Newton" iterations="50"'
             f' ls_iterations="20" tolerance="1e-10" cone="{FRICTION_CONE}" impratio="{IMPRATIO:g}"/>',
-            '  <size memory="20M"/>',
+            f'  <size memory="{ARENA_MEMORY}"/>',
             '  <visual><global offwidth="1280" offheight="720"/><quality shadowsize="2048"/>'
             '<headlight ambient="0.35 0.35 0.35" diffuse="0.5 0.5 0.5"/></visual>',
             self.defaults(),

@@ -105,6 +105,14 @@ class ExpertParams:
     # 1/s, how fast the ``fast_for`` stretch of a guarded move slows to its speed before it ends.
     fast_slowdown_gain: float = 2.0
     first_touch_max: float = 1.2  # m, give up finding the door after this forward travel
+    # |F| above ``guard_force`` for ``guard_steps`` steps in a row ends a free or guarded move with
+    # a safe stop (unexpected_contact): a contact the move does not expect or its pulse axis does
+    # not see, such as the rod caught behind a high lever by the back-off after touch A (a handle
+    # at 1.063 m: 150-190 N for 0.5 s, then 252 N and force_limit).  Steps in a row, because a
+    # swing's jolt against a contact is brief and can be large (the `blocked` suite's phases
+    # before the turn peak at up to 164 N).
+    guard_force: float = 120.0  # N
+    guard_steps: int = 5
     backoff_lateral: float = 0.15  # m, O' is this far left of A (and as far back: Eq. 8)
     touch_raise: float = 0.10  # m, body raised for touches A, B: the rod clears the lever band
     backoff_down: float = 0.20  # m, O'' is this far below B (and as far back): rod under the band
@@ -186,7 +194,12 @@ class ExpertParams:
             raise ValueError(
                 f"ExpertParams.walk_inset={self.walk_inset!r} m must be in [0, {WALK_INSET_MAX:g}] m"
             )
-        for name, low in (("settled_steps", 0), ("weak_pulse_steps", 1), ("swing_slow_steps", 0)):
+        for name, low in (
+            ("settled_steps", 0),
+            ("weak_pulse_steps", 1),
+            ("swing_slow_steps", 0),
+            ("guard_steps", 1),
+        ):
             value = getattr(self, name)
             if not isinstance(value, int) or value < low:
                 raise ValueError(f"ExpertParams.{name}={value!r} must be an integer >= {low}")
@@ -198,6 +211,11 @@ class ExpertParams:
             raise ValueError(
                 f"ExpertParams.turn_min_angle={self.turn_min_angle!r} rad must be in "
                 f"[0, turn_max_angle={self.turn_max_angle!r}) rad"
+            )
+        if not (np.isfinite(self.guard_force) and self.guard_force > self.touch_force):
+            touch = self.touch_force
+            raise ValueError(
+                f"ExpertParams.guard_force={self.guard_force!r} N must be > touch_force={touch!r} N"
             )
         band_low, band_high = self.handle_band
         if not (np.isfinite(band_low) and np.isfinite(band_high) and 0.0 < band_low < band_high):
@@ -296,6 +314,7 @@ class ExpertPolicy:
         self.touch_threshold = self.params.touch_force
         self._obs = np.zeros(OBSERVATION_SIZE)
         self._steps_since_landing = 0
+        self._guard_count = 0
 
     def act(self, obs: FloatArray) -> FloatArray:
         """The action for this observation (shape (6,), in [-1, 1]; (7,) with ``stop_action``)."""
@@ -443,6 +462,13 @@ class ExpertPolicy:
         if limit is not None and self.time - self._phase_start > limit:
             raise _Stop(f"{self.phase}_timeout")
 
+    def _check_guard(self) -> None:
+        """A free or guarded move that meets ``guard_force`` for ``guard_steps`` steps stops safely."""
+        over = float(np.linalg.norm(self.wrench[:3])) > self.params.guard_force
+        self._guard_count = self._guard_count + 1 if over else 0
+        if self._guard_count >= self.params.guard_steps:
+            raise _Stop("unexpected_contact")
+
     def _servo(self, target: FloatArray, speed: float, target_rot: FloatArray | None = None) -> FloatArray:
         p = self.params
         error = target - self.position
@@ -473,6 +499,7 @@ class ExpertPolicy:
             if pos_ok and rot_ok:
                 return
             self._check_timeout()
+            self._check_guard()
             yield self._servo(target, speed, target_rot)
 
     def _hold(self, steps: int, target: FloatArray | None = None) -> Script:
@@ -511,6 +538,7 @@ class ExpertPolicy:
             # two steps or be strong: a tripod landing jolts the tool by up to ~7 N for a step or two.
             # Reacting at the first step matters: a latched door gives ~1 mm (the bolt's play) and
             # then stops hard, so a late reaction meets the latch at full approach speed.
+            self._check_guard()
             stable = self._feet_settled
             pulses = pulses + 1 if touched(self.wrench) else 0
             if (stable and pulses >= 1) or touched(self.wrench * p.strong_pulse_scale):

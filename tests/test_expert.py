@@ -412,9 +412,22 @@ def test_the_turn_and_push_checks_are_range_checked() -> None:
         ("turn_spring_force", 50.0, r"\[0, end_stop_force=42.0\) N"),
         ("push_hold_force", float("nan"), r"\[0, end_stop_force=42.0\) N"),
         ("handle_band", (1.1, 0.9), r"0 < low < high"),
+        ("guard_force", 2.0, r"> touch_force=3.5 N"),
+        ("guard_steps", 0, r"integer >= 1"),
     ):
         with pytest.raises(ValueError, match=rf"ExpertParams\.{field}={re.escape(repr(value))} .*{allowed}"):
             ExpertParams(**{field: value})
+
+
+def test_a_rod_caught_behind_a_high_lever_stops_safely_below_the_force_limit() -> None:
+    # The handle at 1.063 m: the back-off after touch A catches the rod behind the lever and pulls
+    # it (150-190 N for half a second, then 252 N and force_limit without the guard).
+    result = run_expert({**LOW_HANDLE_MISTAKEN, "handle_height": 1.0632}, max_steps=3000)
+    info, expert = result["info"], result["expert"]
+    assert info["termination"] == "blocked", info["termination"]
+    assert expert.stop_reason == "unexpected_contact"
+    assert expert.estimates["failed_phase"] == "locate_door"
+    assert info["peak_tool_force"] < 250.0
 
 
 def test_a_jammed_handle_ends_door_blocked_before_any_push() -> None:
