@@ -59,13 +59,27 @@ def load_run(path: str | Path) -> dict[str, Any]:
 
 
 def _command(results: Mapping[str, Any]) -> str:
-    """The run's command line as its results.json recorded it (``hexdoor eval ...``)."""
-    argv = list((results.get("platform") or {}).get("argv") or [])
+    """The run's command line as its results.json recorded it (``hexdoor eval ...``).
+
+    An absolute path inside the current directory is shown relative to it, so that the page
+    reads the same whichever checkout ran the command.
+    """
+    argv = [_relative(arg) for arg in (results.get("platform") or {}).get("argv") or []]
     if not argv:
         return "(not recorded)"
     if len(argv) > 1 and argv[1] == "eval":
         return "hexdoor " + shlex.join(argv[1:])
     return "python " + shlex.join(argv) + "  # evaluate() called from this program"
+
+
+def _relative(arg: Any) -> str:
+    text = str(arg)
+    if not text.startswith("/"):
+        return text
+    try:
+        return str(Path(text).relative_to(Path.cwd()))
+    except ValueError:
+        return text
 
 
 def _mean_max(stats: Mapping[str, Any] | None, digits: int) -> str:

@@ -47,3 +47,15 @@ def test_a_folder_without_results_is_a_clear_error(
     rc = hexdoor_main(["report", str(tmp_path), "--out", str(tmp_path / "page.md")])
     assert rc == 2 and f"no results.json at {tmp_path / 'results.json'}" in capsys.readouterr().err
     assert not (tmp_path / "page.md").exists()
+
+
+def test_a_command_run_with_absolute_paths_in_the_checkout_reads_relative(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    from eval.results_page import _command
+
+    monkeypatch.chdir(tmp_path)
+    argv = ["/venv/bin/hexdoor", "eval", "--suite", "paper", "--out", str(tmp_path / "out" / "run")]
+    assert _command({"platform": {"argv": argv}}) == "hexdoor eval --suite paper --out out/run"
+    outside = ["/venv/bin/hexdoor", "eval", "--out", "/elsewhere/run"]
+    assert _command({"platform": {"argv": outside}}).endswith("--out /elsewhere/run")
