@@ -40,3 +40,31 @@ HexDoor-v0:
   <<: *default
   n_timesteps: !!float 3e6
   gamma: 0.995
+
+# The decision-level handle search with the continuous move (direction, log-distance, speed).  Every
+# move costs seconds of simulation, so each env step gets several gradient steps; run 6's
+# observation (the searcher's features and the tared wrench) and the start-state curriculum.
+HexDoorLocateHandleGuarded-v0:
+  <<: *default
+  n_timesteps: 10240
+  n_envs: 2
+  learning_starts: 256
+  batch_size: 128
+  buffer_size: 20000
+  gamma: 0.95
+  gradient_steps: 4
+  learning_rate: 1.0e-3
+  max_episode_steps: 12
+  env_kwargs:
+    action_mode: continuous
+    horizon_steps: 4500
+    base_observation: false
+    contact_history: 2
+    search_box: null
+    easy_reversal: 0.0
+  policy_kwargs: "dict(net_arch=[128, 128])"
+  curriculum:
+    start_share: 0.0
+    step: 0.25
+    advance_at: 0.6
+    window: 20
