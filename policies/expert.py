@@ -116,6 +116,10 @@ class ExpertParams:
     backoff_lateral: float = 0.15  # m, O' is this far left of A (and as far back: Eq. 8)
     touch_raise: float = 0.10  # m, body raised for touches A, B: the rod clears the lever band
     backoff_down: float = 0.20  # m, O'' is this far below B (and as far back): rod under the band
+    # deg, the most door pitch Eqs (9)-(13) may give; more is taken for a touch C on a low lever
+    # (the rod's top meets levers below ~0.96 m there: 19.5 deg of pitch from one 8.7 cm short) and
+    # the door is taken as plumb.  The paper suite's plane errors stay within 2.0 deg.
+    max_door_pitch_deg: float = 5.0
     align_tool_clearance: float = 0.10  # m, tool tip to door plane after aligning
     gap_backoff: float = 0.02  # m, back-off after touching the door: rod centre ~3 cm off the face
     search_step: float = 0.25  # m, longest sideways move of one search cycle (tool workspace)
@@ -216,6 +220,10 @@ class ExpertParams:
             touch = self.touch_force
             raise ValueError(
                 f"ExpertParams.guard_force={self.guard_force!r} N must be > touch_force={touch!r} N"
+            )
+        if not (np.isfinite(self.max_door_pitch_deg) and 0.0 < self.max_door_pitch_deg <= 90.0):
+            raise ValueError(
+                f"ExpertParams.max_door_pitch_deg={self.max_door_pitch_deg!r} deg must be in (0, 90] deg"
             )
         band_low, band_high = self.handle_band
         if not (np.isfinite(band_low) and np.isfinite(band_high) and 0.0 < band_low < band_high):
@@ -691,6 +699,12 @@ class ExpertPolicy:
         n_rcs /= np.linalg.norm(n_rcs)
         yaw = float(np.arctan2(n_rcs[0], n_rcs[2]))  # Eq. (12)
         pitch = float(-np.arcsin(n_rcs[1]))  # Eq. (13)
+        if abs(pitch) > np.deg2rad(p.max_door_pitch_deg):
+            # Doors hang plumb; touch C, below the handle band, can meet a low lever instead of
+            # the leaf.  C lies straight below B, so its depth moves only the pitch: keep the yaw.
+            self.estimates["door_pitch_rejected_deg"] = float(np.rad2deg(pitch))
+            pitch = 0.0
+            n_rcs = np.array([np.sin(yaw), 0.0, np.cos(yaw)])
         door_rot = self.rot_o @ rot_y(yaw) @ rot_x(pitch)  # Eq. (14) without the printed inverse
         self.door_normal = self.rot_o @ n_rcs
         # A point of the door plane: tool tip at touch A, moved onto the rod's surface.

@@ -327,8 +327,9 @@ def test_the_pulse_rule_settings_are_checked() -> None:
 
 
 # A low handle (0.956 m, near the 0.942 m the scenario accepts) on a door yawed -36.5 deg: touch C
-# of locate-door meets the lever and the door plane comes out 19.5 deg off, so the handle search
-# "finds" a handle half a metre from the real one.  The arc of the turn then sweeps through air.
+# of locate-door meets the lever and Eqs (9)-(13) give 19.5 deg of pitch.  The expert takes the
+# door as plumb (max_door_pitch_deg); with that rule off the handle search "finds" a handle half a
+# metre from the real one, and the next checks must stop it.
 LOW_HANDLE_MISTAKEN = {
     **NOISELESS,
     "handle_height": 0.9564,
@@ -339,8 +340,22 @@ LOW_HANDLE_MISTAKEN = {
 }
 
 
+#: The expert with the plumb-door rule off: it believes touch C's 19.5 deg of pitch.
+BELIEVES_TILTED_DOORS = ExpertParams(max_door_pitch_deg=90.0)
+
+
+def test_a_door_plane_tilted_by_a_touch_on_a_low_lever_is_taken_as_plumb_and_the_door_opens() -> None:
+    result = run_expert(LOW_HANDLE_MISTAKEN)
+    info, expert = result["info"], result["expert"]
+    assert info["termination"] == "success", (info["termination"], expert.stop_reason)
+    assert abs(expert.estimates["door_pitch_rejected_deg"]) > 15.0
+    assert expert.estimates["door_pitch_deg"] == 0.0
+    yaw_err, handle_err = _errors(result)
+    assert yaw_err < 1.0 and handle_err < 10.0
+
+
 def test_a_handle_estimate_below_the_handle_band_is_rejected_before_any_turn() -> None:
-    result = run_expert(LOW_HANDLE_MISTAKEN, max_steps=6000)
+    result = run_expert(LOW_HANDLE_MISTAKEN, max_steps=6000, params=BELIEVES_TILTED_DOORS)
     info, expert = result["info"], result["expert"]
     assert info["termination"] == "blocked", info["termination"]
     assert expert.stop_reason == "handle_not_found"
@@ -352,7 +367,7 @@ def test_a_handle_estimate_below_the_handle_band_is_rejected_before_any_turn() -
 
 def test_a_turn_that_felt_no_lever_spring_stops_before_any_push() -> None:
     # The same door with the height check opened wide: the next check, the spring, stops it.
-    params = ExpertParams(handle_band=(0.5, 1.5))
+    params = ExpertParams(handle_band=(0.5, 1.5), max_door_pitch_deg=90.0)
     result = run_expert(LOW_HANDLE_MISTAKEN, max_steps=6000, params=params)
     info, expert = result["info"], result["expert"]
     assert info["termination"] == "blocked", info["termination"]
@@ -414,6 +429,7 @@ def test_the_turn_and_push_checks_are_range_checked() -> None:
         ("handle_band", (1.1, 0.9), r"0 < low < high"),
         ("guard_force", 2.0, r"> touch_force=3.5 N"),
         ("guard_steps", 0, r"integer >= 1"),
+        ("max_door_pitch_deg", 0.0, r"\(0, 90\] deg"),
     ):
         with pytest.raises(ValueError, match=rf"ExpertParams\.{field}={re.escape(repr(value))} .*{allowed}"):
             ExpertParams(**{field: value})
