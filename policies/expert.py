@@ -125,6 +125,11 @@ class ExpertParams:
     search_step: float = 0.25  # m, longest sideways move of one search cycle (tool workspace)
     search_speed: float = 0.08  # m/s, sideways guarded move in the door-lever gap
     search_range: float = 0.85  # m, sideways search limit from the aligned start in each direction
+    # m, the body's lift above the aligned start for each search pass; a pass runs only when the
+    # ones before found nothing.  From the home height the horizontal rod clears the levers of
+    # handles up to ~1.04 m; above, it meets them side-on and the neck is never felt (1 of 8
+    # doors with handles at 1.04-1.069 m opened).  4.5 cm up the rod spans 1.005-1.105 m.
+    search_lifts: tuple[float, ...] = (0.0, 0.045)
     lever_backoff: float = 0.05  # m, FG': back from the neck contact, shorter than a lever
     # m, downward search depth before "no handle here".  From the home height the horizontal rod
     # must come down onto the lever top of the lowest handle the scenario accepts (0.942 m: 9.7 cm);
@@ -174,6 +179,11 @@ class ExpertParams:
     # 33.5 N m/rad) met 193 N instead of 99 N.
     walk_speed: float = 0.08
     walk_tool_clearance: float = 0.03  # m, tool tip above the lever top while walking through
+    # m, the most the body rises above its start height for the walk-through: the paper and wide
+    # suites' handles need up to 0.122 m; higher handles (1.05-1.069 m would need 0.14-0.16 m) walked
+    # through at 256-259 N (force_limit) or timed out, the legs near the ends of their strokes.
+    # Over those the tool's clearance above the lever shrinks instead.
+    max_walk_lift: float = 0.135
     # m, Eq. (20) with an inset: the robot's handle-side edge ends this far beyond the handle, towards
     # the leaf's free edge (doors put the handle 6-7 cm in from it; the model's backset is 6.5 cm).
     # The hinge side gets as much more room.  On a door barely wider than the robot the middle
@@ -225,6 +235,13 @@ class ExpertParams:
             raise ValueError(
                 f"ExpertParams.max_door_pitch_deg={self.max_door_pitch_deg!r} deg must be in (0, 90] deg"
             )
+        if not self.search_lifts or not all(np.isfinite(h) and abs(h) <= 0.06 for h in self.search_lifts):
+            lifts = self.search_lifts
+            raise ValueError(
+                f"ExpertParams.search_lifts={lifts!r} m must be one or more lifts in [-0.06, 0.06] m"
+            )
+        if not (np.isfinite(self.max_walk_lift) and 0.0 <= self.max_walk_lift <= 0.2):
+            raise ValueError(f"ExpertParams.max_walk_lift={self.max_walk_lift!r} m must be in [0, 0.2] m")
         band_low, band_high = self.handle_band
         if not (np.isfinite(band_low) and np.isfinite(band_high) and 0.0 < band_low < band_high):
             raise ValueError(
@@ -745,19 +762,37 @@ class ExpertPolicy:
         self.aligned_start = self.position
 
     def _locate_handle(self) -> Script:
-        """Phase 3 (Eqs 16-17): cycles right, then left, until the handle is felt."""
+        """Phase 3 (Eqs 16-17): cycles right, then left, until the handle is felt.
+
+        A pass searches both directions from the aligned start raised by one of
+        ``search_lifts``; the next pass runs only when one found nothing, with the phase's
+        timeout again.
+        """
         self._set_phase("locate_handle")
-        p = self.params
         right, up, forward = self._door_axes()
-        cycles = 0  # search cycles (touch, back off, move sideways) in both directions, for evaluation
+        self._search_cycles = 0  # search cycles (touch, back off, move sideways), for evaluation
+        for k, lift in enumerate(self.params.search_lifts):
+            if k:
+                self._phase_start = self.time
+            self.estimates["search_passes"] = k + 1
+            found = yield from self._search_pass(self.aligned_start + up * lift, right, up, forward)
+            if found:
+                return
+        raise _Stop("handle_not_found")
+
+    def _search_pass(
+        self, base: FloatArray, right: FloatArray, up: FloatArray, forward: FloatArray
+    ) -> Generator[FloatArray, FloatArray, bool]:
+        """One search, right then left from ``base``; True once the handle is found (Eq. 17)."""
+        p = self.params
         for side in (1.0, -1.0):
-            # Back to the aligned start at the start of each direction.
-            yield from self._move_to(self.aligned_start)
+            # Back to the pass's start at the start of each direction.
+            yield from self._move_to(base)
             travelled = 0.0
             previous_touch: FloatArray | None = None  # the previous cycle's door-face touch
             while travelled < p.search_range:
-                cycles += 1
-                self.estimates["search_cycles"] = cycles
+                self._search_cycles += 1
+                self.estimates["search_cycles"] = self._search_cycles
                 # 4a: touch the door, back off into the gap between door and lever.
                 gap = self._plane_distance(self.tool_tip()) - p.rod_radius
                 hit = yield from self._guarded(
@@ -792,12 +827,12 @@ class ExpertPolicy:
                 lever = yield from self._guarded(-up, p.drop_max, self._pulse(1, 1.0))
                 if lever is None:
                     yield from self._move_to(g_prime)
-                    travelled += float((f_pos - self.aligned_start) @ (side * right))
+                    travelled += float((f_pos - base) @ (side * right))
                     break  # "the handle is not in this direction"
                 self._handle_found(side, e_prime, f_pos, lever, right, up)
                 self._check_handle_height()
-                return
-        raise _Stop("handle_not_found")
+                return True
+        return False
 
     def _handle_found(
         self,
@@ -931,6 +966,8 @@ class ExpertPolicy:
         tip_above_body = float(self.rotation @ self.geometry.tool_tip_rcs @ up)
         lever_top = float(self.handle_origin @ up) + p.handle_lever_radius
         home_height = lever_top + p.rod_radius + p.walk_tool_clearance - tip_above_body
+        # Not higher than the legs walk well: over a high handle the clearance shrinks instead.
+        home_height = min(home_height, p.max_walk_lift)
         # Eq. (19): up over the handle, keeping the tool pressed on the door; at least to the
         # walking height, so the walk needs no rise while the tool slides on the leaf (a rise
         # against the leaf makes friction pulses that fire the touch reflex step after step).

@@ -430,9 +430,25 @@ def test_the_turn_and_push_checks_are_range_checked() -> None:
         ("guard_force", 2.0, r"> touch_force=3.5 N"),
         ("guard_steps", 0, r"integer >= 1"),
         ("max_door_pitch_deg", 0.0, r"\(0, 90\] deg"),
+        ("search_lifts", (), r"one or more lifts in \[-0.06, 0.06\] m"),
+        ("search_lifts", (0.0, 0.1), r"one or more lifts in \[-0.06, 0.06\] m"),
+        ("max_walk_lift", 0.3, r"\[0, 0.2\] m"),
     ):
         with pytest.raises(ValueError, match=rf"ExpertParams\.{field}={re.escape(repr(value))} .*{allowed}"):
             ExpertParams(**{field: value})
+
+
+def test_a_handle_near_the_highest_accepted_height_is_found_by_a_raised_pass_and_opened() -> None:
+    # At 1.06 m the horizontal rod meets the lever side-on from the home height and the first pass
+    # finds no neck; the pass 4.5 cm up does.  The walk-through then rises no more than
+    # max_walk_lift (this handle would need 0.15 m).
+    result = run_expert({**NOISELESS, "handle_height": 1.06, "door_yaw_deg": 0.0, "handle_side": "right"})
+    info, expert = result["info"], result["expert"]
+    assert info["termination"] == "success", (info["termination"], expert.stop_reason)
+    assert expert.estimates["search_passes"] == 2
+    _, handle_err = _errors(result)
+    assert handle_err < 10.0
+    assert info["peak_tool_force"] < 250.0
 
 
 def test_a_rod_caught_behind_a_high_lever_stops_safely_below_the_force_limit() -> None:
