@@ -725,33 +725,27 @@ def print_report(result: dict[str, Any]) -> None:
             cell = f"{part['us_per_env_step']:10.0f} {100 * part['fraction_of_step']:6.1f} % " if part else ""
             row += f"{cell:20s}"
         print(row)
-    row = f"{'env.step total':44s}"
-    for name in names:
-        row += f"{result['profile'][name]['us_per_env_step']:10.0f} {100.0:6.1f} % "
-    print(row)
-    row = f"{'mj_step us per call (raw: ' + format(1e6 / raw, '.1f') + ')':44s}"
-    for name in names:
-        row += f"{result['profile'][name]['parts']['mj_step']['us_per_call']:10.1f}{'':10s}"
-    print(row)
-    row = f"{'everything but mj_step':44s}"
-    for name in names:
-        p = result["profile"][name]
-        row += f"{p['overhead_us_per_env_step']:10.0f} {100 * p['overhead_fraction']:6.1f} % "
-    print(row)
+    profiles = [result["profile"][name] for name in names]
+
+    def cells(label: str, cell: Callable[[dict[str, Any]], str]) -> None:
+        print(f"{label:44s}" + "".join(cell(p) for p in profiles))
+
+    def share(us: float, fraction: float) -> str:
+        return f"{us:10.0f} {100 * fraction:6.1f} % "
+
+    cells("env.step total", lambda p: share(p["us_per_env_step"], 1.0))
+    cells(
+        "mj_step us per call (raw: " + format(1e6 / raw, ".1f") + ")",
+        lambda p: f"{p['parts']['mj_step']['us_per_call']:10.1f}{'':10s}",
+    )
+    cells("everything but mj_step", lambda p: share(p["overhead_us_per_env_step"], p["overhead_fraction"]))
     print("the same stream without the profiler (mj_step by MuJoCo's clock):")
-    row = f"{'  env.step':44s}"
-    for name in names:
-        row += f"{result['profile'][name]['unprofiled']['us_per_env_step']:10.0f}{'':10s}"
-    print(row)
-    row = f"{'  mj_step us per call':44s}"
-    for name in names:
-        row += f"{result['profile'][name]['unprofiled']['mj_step_us_per_call']:10.1f}{'':10s}"
-    print(row)
-    row = f"{'  everything but mj_step':44s}"
-    for name in names:
-        p = result["profile"][name]["unprofiled"]
-        row += f"{p['overhead_us_per_env_step']:10.0f} {100 * p['overhead_fraction']:6.1f} % "
-    print(row)
+    cells("  env.step", lambda p: f"{p['unprofiled']['us_per_env_step']:10.0f}{'':10s}")
+    cells("  mj_step us per call", lambda p: f"{p['unprofiled']['mj_step_us_per_call']:10.1f}{'':10s}")
+    cells(
+        "  everything but mj_step",
+        lambda p: share(p["unprofiled"]["overhead_us_per_env_step"], p["unprofiled"]["overhead_fraction"]),
+    )
 
     vec = result["vec"]
     print(

@@ -8,6 +8,7 @@ import pytest
 
 from hexdoor_env import DEFAULT_GEOMETRY
 from hexdoor_env import constants as C
+from hexdoor_env.physics import HexdoorPhysics
 from hexdoor_env.ft_sensor import contact_wrench
 from hexdoor_env.scene import DoorParameters, build_scene
 from tests.helpers import push_door_at, settle, standing_physics, warnings_raised
@@ -127,18 +128,24 @@ def test_latched_door_holds_push_then_opens_with_handle_and_relatches(side: str)
     assert warnings_raised(data) == {}
 
 
-def test_locked_door_stays_shut_with_the_handle_turned() -> None:
-    physics = standing_physics(locked=True)
+def _push_at_the_handle_with_it_turned(physics: HexdoorPhysics, push: float, steps: int = 2000) -> float:
+    """Push the leaf at the handle (N) with 4 N m on the handle for ``steps`` ticks; the widest door angle."""
     data = physics.data
     axis = data.site_xpos[physics.handle_axis_site_id].copy()
     handle_dof = physics.model.joint(C.HANDLE_HINGE).dofadr[0]
     widest = 0.0
-    for _ in range(2000):
+    for _ in range(steps):
         data.xfrc_applied[:] = 0.0
-        push_door_at(physics, np.array([0.0, axis[1], axis[2]]), np.array([150.0, 0.0, 0.0]))
-        data.qfrc_applied[handle_dof] = 4.0
+        push_door_at(physics, np.array([0.0, axis[1], axis[2]]), np.array([push, 0.0, 0.0]))
+        data.qfrc_applied[handle_dof] = 4.0  # enough to turn a free handle to its 0.8 rad stop
         mujoco.mj_step(physics.model, data)
         widest = max(widest, physics.door_angle())
+    return widest
+
+
+def test_locked_door_stays_shut_with_the_handle_turned() -> None:
+    physics = standing_physics(locked=True)
+    widest = _push_at_the_handle_with_it_turned(physics, 150.0)
     assert physics.handle_angle() > 0.7
     assert widest < 3e-3
 
@@ -147,21 +154,12 @@ def test_a_jammed_handle_turns_only_its_free_play_and_the_latch_holds() -> None:
     from hexdoor_env.scene import HANDLE_JAM_PLAY, LATCH_CAM_GAIN, LATCH_CAM_SLACK
 
     physics = standing_physics(handle_jammed=True)
-    data = physics.data
-    axis = data.site_xpos[physics.handle_axis_site_id].copy()
-    handle_dof = physics.model.joint(C.HANDLE_HINGE).dofadr[0]
-    widest = 0.0
-    for _ in range(2000):
-        data.xfrc_applied[:] = 0.0
-        push_door_at(physics, np.array([0.0, axis[1], axis[2]]), np.array([100.0, 0.0, 0.0]))
-        data.qfrc_applied[handle_dof] = 4.0  # enough to turn a free handle to its 0.8 rad stop
-        mujoco.mj_step(physics.model, data)
-        widest = max(widest, physics.door_angle())
+    widest = _push_at_the_handle_with_it_turned(physics, 100.0)
     # At its stop (the soft limit gives ~0.02 rad under 4 N m), short of where the cam meets the bolt.
     assert HANDLE_JAM_PLAY - 0.01 < physics.handle_angle() < LATCH_CAM_SLACK / LATCH_CAM_GAIN
     assert abs(physics.bolt_retraction()) < 1e-3
     assert widest < 3e-3
-    assert warnings_raised(data) == {}
+    assert warnings_raised(physics.data) == {}
 
 
 def test_unlatched_door_swings_open_under_a_push() -> None:
