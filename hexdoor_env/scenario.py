@@ -52,6 +52,7 @@ __all__ = [
     "Scenario",
     "ScenarioDistribution",
     "blocked_distribution",
+    "broad_distribution",
     "paper_distribution",
     "pinned_from_reset_options",
     "wide_distribution",
@@ -597,11 +598,35 @@ def blocked_distribution() -> ScenarioDistribution:
     return paper_distribution().with_rules(fixed={"locked": True})
 
 
+def broad_distribution() -> ScenarioDistribution:
+    """A broad sample of the doors :class:`Scenario` accepts, beyond the paper's setting.
+
+    Door 0.98-2.0 m wide, handle 0.942-1.069 m high (the whole accepted band), the robot up to
+    0.5 m off the door's centre and 0.1-1.0 m from it, start yaw -45..45 deg, closer 0-40 N
+    m/rad, F/T noise 0-1.5 N, either handle side, and one door in seven locked (``locked`` is
+    a choice among six ``False`` and one ``True``).  The door height, bias and frictions keep
+    their defaults.
+    """
+    return ScenarioDistribution(
+        uniform={
+            "door_width": (0.98, 2.0),
+            "handle_height": (0.942, 1.069),
+            "lateral_offset": (-0.5, 0.5),
+            "door_distance": (0.1, 1.0),
+            "closer_stiffness": (0.0, 40.0),
+            "ft_noise_std": (0.0, 1.5),
+            "door_yaw_deg": (-45.0, 45.0),
+        },
+        choice={"handle_side": ("left", "right"), "locked": (False,) * 6 + (True,)},
+    )
+
+
 #: Named suites; the distributions are immutable, so sharing them is safe.
 SUITES: Mapping[str, ScenarioDistribution] = MappingProxyType(
     {
         "paper": paper_distribution(),
         "wide": wide_distribution(),
         "blocked": blocked_distribution(),
+        "broad": broad_distribution(),
     }
 )

@@ -305,6 +305,16 @@ def test_wide_distribution_ranges() -> None:
     assert not any(s.locked for s in samples)
 
 
+def test_broad_covers_the_handle_band_and_locks_one_door_in_seven() -> None:
+    from hexdoor_env.scenario import broad_distribution
+
+    samples = _samples(broad_distribution(), seed=5, n=700)
+    heights = np.array([s.handle_height for s in samples])
+    assert heights.min() < 0.95 and heights.max() > 1.06
+    assert 70 < sum(s.locked for s in samples) < 130  # 1/7 of 700 = 100
+    assert max(s.door_width for s in samples) > 1.95
+
+
 def test_blocked_is_paper_but_locked() -> None:
     paper = _samples(paper_distribution(), seed=9, n=100)
     blocked = _samples(blocked_distribution(), seed=9, n=100)
@@ -313,7 +323,7 @@ def test_blocked_is_paper_but_locked() -> None:
 
 
 def test_suites() -> None:
-    assert set(SUITES) == {"paper", "wide", "blocked"}
+    assert set(SUITES) == {"paper", "wide", "blocked", "broad"}
     assert SUITES["paper"] == paper_distribution()
     assert SUITES["wide"] == wide_distribution()
     assert SUITES["blocked"] == blocked_distribution()
