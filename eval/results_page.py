@@ -92,8 +92,8 @@ def summary_row(results: Mapping[str, Any]) -> list[str]:
     """One row of the page's summary table."""
     n = int(results["episodes"])
     lo, hi = results["correct_outcome_ci95"]
-    shut = all(not scenario_openable(r.get("scenario") or {}) for r in results["records"])
-    what = "safe stops" if shut else "successes"
+    openable = [scenario_openable(r.get("scenario") or {}) for r in results["records"]]
+    what = "safe stops" if not any(openable) else "successes" if all(openable) else "correct outcomes"
     force = results.get("peak_tool_force_n") or {}
     sim = results.get("success_sim_time_s") or results.get("sim_time_s") or {}
     versions = (results.get("platform") or {}).get("versions") or {}
