@@ -116,9 +116,9 @@ class ExpertParams:
     backoff_lateral: float = 0.15  # m, O' is this far left of A (and as far back: Eq. 8)
     touch_raise: float = 0.10  # m, body raised for touches A, B: the rod clears the lever band
     backoff_down: float = 0.20  # m, O'' is this far below B (and as far back): rod under the band
-    # deg, the most door pitch Eqs (9)-(13) may give; more is taken for a touch C on a low lever
-    # (the rod's top meets levers below ~0.96 m there: 19.5 deg of pitch from one 8.7 cm short) and
-    # the door is taken as plumb.  The paper suite's plane errors stay within 2.0 deg.
+    # deg, the most door pitch Eqs (9)-(13) may give; more is taken for a touch on a lever (C's
+    # rod top meets levers below ~0.96 m: 19.5 deg from one 8.7 cm short; B's rod bottom meets
+    # levers above ~1.05 m) and the door is taken as plumb.  The suites' pitches stay within 1.46 deg.
     max_door_pitch_deg: float = 5.0
     align_tool_clearance: float = 0.10  # m, tool tip to door plane after aligning
     gap_backoff: float = 0.02  # m, back-off after touching the door: rod centre ~3 cm off the face
@@ -717,9 +717,22 @@ class ExpertPolicy:
         yaw = float(np.arctan2(n_rcs[0], n_rcs[2]))  # Eq. (12)
         pitch = float(-np.arcsin(n_rcs[1]))  # Eq. (13)
         if abs(pitch) > np.deg2rad(p.max_door_pitch_deg):
-            # Doors hang plumb; touch C, below the handle band, can meet a low lever instead of
-            # the leaf.  C lies straight below B, so its depth moves only the pitch: keep the yaw.
+            # Doors hang plumb, so B and C (straight below it) should lie at one depth: one of them
+            # met a lever, which stands proud of the face towards the robot.  C on a low lever
+            # moves only the pitch (keep Eq. 12's yaw); B on a high lever moves the yaw too (take
+            # it from A and C).  Either way the door is taken as plumb.
             self.estimates["door_pitch_rejected_deg"] = float(np.rad2deg(pitch))
+            a_r, b_r, c_r = (self.rot_o.T @ t for t in (a, b, c))
+            if b_r[2] > c_r[2]:  # B nearer the robot (RCS z points back): B is on the lever
+                along = c_r - a_r
+                n_rcs = np.array([along[2], 0.0, -along[0]])
+                n_rcs /= np.linalg.norm(n_rcs)
+                if n_rcs[2] < 0.0:
+                    n_rcs = -n_rcs
+                yaw = float(np.arctan2(n_rcs[0], n_rcs[2]))
+                self.estimates["door_touch_rejected"] = "B"
+            else:
+                self.estimates["door_touch_rejected"] = "C"
             pitch = 0.0
             n_rcs = np.array([np.sin(yaw), 0.0, np.cos(yaw)])
         door_rot = self.rot_o @ rot_y(yaw) @ rot_x(pitch)  # Eq. (14) without the printed inverse

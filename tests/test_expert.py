@@ -349,9 +349,27 @@ def test_a_door_plane_tilted_by_a_touch_on_a_low_lever_is_taken_as_plumb_and_the
     info, expert = result["info"], result["expert"]
     assert info["termination"] == "success", (info["termination"], expert.stop_reason)
     assert abs(expert.estimates["door_pitch_rejected_deg"]) > 15.0
+    assert expert.estimates["door_touch_rejected"] == "C"
     assert expert.estimates["door_pitch_deg"] == 0.0
     yaw_err, handle_err = _errors(result)
     assert yaw_err < 1.0 and handle_err < 10.0
+
+
+def test_a_touch_b_on_a_high_lever_is_rejected_and_the_yaw_taken_from_a_and_c() -> None:
+    # A handle at 1.068 m: touch B (rod raised 0.1 m) meets the lever 7 cm proud of the face, which
+    # turns Eq. (12)'s yaw 27 deg off; C, below it, is on the leaf.
+    scenario = {
+        **NOISELESS,
+        "handle_height": 1.0683,
+        "handle_side": "left",
+        "door_yaw_deg": 9.66,
+        "door_distance": 0.2876,
+        "lateral_offset": 0.0906,
+    }
+    result = run_expert(scenario, stop_after_phase="locate_door")
+    est = result["expert"].estimates
+    assert est["door_touch_rejected"] == "B"
+    assert abs(est["door_yaw_deg"] - result["truth"]["door_yaw_deg"]) < 1.0
 
 
 def test_a_handle_estimate_below_the_handle_band_is_rejected_before_any_turn() -> None:
