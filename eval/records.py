@@ -142,8 +142,10 @@ def without_trace(record: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def scenario_openable(scenario: Mapping[str, Any]) -> bool:
-    """Whether a record's scenario dict is a door that can open (``Scenario.openable``).
+    """Whether a record's scenario dict is a door that can open (:attr:`Scenario.openable`).
 
-    Records written before jammed handles existed have no ``handle_jammed`` key: not jammed.
+    Fields a record lacks (``handle_jammed`` in records from before it existed) take their defaults.
     """
-    return not (bool(scenario.get("locked")) or bool(scenario.get("handle_jammed")))
+    from hexdoor_env.scenario import Scenario
+
+    return Scenario.from_dict(scenario).openable

@@ -496,14 +496,12 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
         door = scenario.door_parameters()
         key = tuple(sorted(door.items()))
         model = self._models.get(key)
+        dropped = model is None and len(self._models) > 16
+        if dropped:
+            self._models.clear()
         if model is None:
-            dropped = len(self._models) > 16
-            if dropped:
-                self._models.clear()
             model = build_scene(geometry=self.geometry, **door)
             self._models[key] = model
-        else:
-            dropped = False
         if self.physics is None or self.physics.model is not model:
             self.physics = HexdoorPhysics(model)
         if dropped:  # the dropped models and the MjData just replaced are freed now

@@ -724,12 +724,9 @@ class ExpertPolicy:
             self.estimates["door_pitch_rejected_deg"] = float(np.rad2deg(pitch))
             a_r, b_r, c_r = (self.rot_o.T @ t for t in (a, b, c))
             if b_r[2] > c_r[2]:  # B nearer the robot (RCS z points back): B is on the lever
-                along = c_r - a_r
-                n_rcs = np.array([along[2], 0.0, -along[0]])
-                n_rcs /= np.linalg.norm(n_rcs)
-                if n_rcs[2] < 0.0:
-                    n_rcs = -n_rcs
-                yaw = float(np.arctan2(n_rcs[0], n_rcs[2]))
+                along = c_r - a_r  # the door's horizontal line, A to C; its normal faces the robot
+                sign = 1.0 if -along[0] >= 0.0 else -1.0
+                yaw = float(np.arctan2(sign * along[2], -sign * along[0]))
                 self.estimates["door_touch_rejected"] = "B"
             else:
                 self.estimates["door_touch_rejected"] = "C"
