@@ -56,6 +56,7 @@ __all__ = [
     "MOVE_OUTCOMES",
     "SEARCH_BOXES",
     "SPEEDS",
+    "START_STAGES",
     "TOUCH_DIRECTIONS",
     "GuardedMove",
     "GuardedMoveEnv",
@@ -104,6 +105,13 @@ SEARCH_BOXES: dict[str, tuple[float, float, float, float, float, float]] = {
 _REVERSAL_DISTANCES = (0.4, 0.8, 1.6)
 #: m, handle distance from the tool of an easy start (:meth:`GuardedMoveEnv.set_easy_start_prob`).
 EASY_HANDLE_DISTANCE = (0.2, 0.6)
+#: The start stages of a training curriculum (:meth:`GuardedMoveEnv.set_start_stage_probs`),
+#: nearest the goal first: the moves the env runs before the first decision, with the handle
+#: ``EASY_HANDLE_DISTANCE`` away, except in ``own`` (the task's own start and handle distance).
+#: ``at_neck``: touch the door, back 2 cm into the gap, sweep toward the handle until the neck
+#: pushes back; ``in_gap``: touch, back 2 cm (the easy start); ``touched``: touch only;
+#: ``own_near``: no move, the handle near; ``own``: the task's own start.
+START_STAGES = ("at_neck", "in_gap", "touched", "own_near", "own")
 
 _MIN_DISTANCE = 0.005  # m, shortest move of the continuous action
 _MIN_SPEED, _MAX_SPEED = 0.02, 0.10  # m/s, speeds of the continuous action (0.10: a full-scale action)
@@ -224,6 +232,7 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
     _last_info: dict[str, Any]
     _sums: dict[str, float]
     _easy_start: bool = False
+    _start_stage: str = "own"
     _easy_reversal: bool = False
     _reversal_distance: float = 0.4
     _reset_info: Mapping[str, Any] = {}
@@ -302,7 +311,7 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
         self.w_time = float(w_time)
         self.horizon_steps = horizon
         self.expert_start_phase = self.inner.expert_start_phase
-        self.easy_start_prob = 0.0
+        self.start_stage_probs = _own_start_probs()
         if action_mode == "discrete":
             self.action_space: spaces.Space[Any] = spaces.MultiDiscrete([len(DIRECTIONS), len(DISTANCES)])
         else:
@@ -341,9 +350,9 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
         """Reset the inner env (same seed, same scenario) and tare the sensor; see the class docstring."""
         super().reset(seed=seed)
         obs, info = self._inner_reset(seed, options)
-        easy, reversal = self._easy_start, self._easy_reversal
+        easy, stage, reversal = self._easy_start, self._start_stage, self._easy_reversal
         self._clear_episode()
-        self._easy_start, self._easy_reversal = easy, reversal
+        self._easy_start, self._start_stage, self._easy_reversal = easy, stage, reversal
         self._obs = obs
         self._sim_time0 = float(info["sim_time"])
         self.moves.start(obs, threshold=self.touch_force)
@@ -360,11 +369,12 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
             info, MoveResult("arrived", 0.0, 0, np.zeros(3), self.moves.tip(), self.moves.position()), 0.0
         )
         if self._done:  # an easy start's approach ended the episode (a fall, ...): the task's own start
-            prob, self.easy_start_prob = self.easy_start_prob, 0.0
+            probs = self.start_stage_probs
+            self.start_stage_probs = _own_start_probs()
             try:
                 return self.reset(seed=seed, options=options)
             finally:
-                self.easy_start_prob = prob
+                self.start_stage_probs = probs
         return self._observation(), info
 
     def set_easy_start_prob(self, prob: float) -> None:
@@ -381,11 +391,44 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
         never the physics, the rewards or success; ``info["easy_start"]`` says which start an
         episode had.  Evaluation uses 0 (the default): the task's own start.
         """
-        if self.task != "locate_handle":
-            raise ValueError(f"easy starts exist for task 'locate_handle' only, not {self.task!r}")
         if not (math.isfinite(prob) and 0.0 <= prob <= 1.0):
             raise ValueError(f"easy start probability {prob!r} must be in [0, 1]")
-        self.easy_start_prob = float(prob)
+        probs = [0.0] * len(START_STAGES)
+        probs[START_STAGES.index("in_gap")] = float(prob)
+        probs[START_STAGES.index("own")] = 1.0 - float(prob)
+        self.set_start_stage_probs(probs)
+
+    @property
+    def easy_start_prob(self) -> float:
+        """The share of starts that are not the task's own (:meth:`set_start_stage_probs`)."""
+        return 1.0 - float(self.start_stage_probs[-1])
+
+    def set_start_stage_probs(self, probs: Any) -> None:
+        """Draw the next episodes' starts from ``START_STAGES`` with these probabilities (training).
+
+        ``locate_handle`` only.  A stage other than ``own`` puts the handle
+        ``EASY_HANDLE_DISTANCE`` away and runs that stage's moves before the first decision
+        (``START_STAGES``); each stage is one decision farther from the goal than the one before,
+        so that a reverse curriculum (``train/curriculum.py``, ``staged``) can add one decision at a
+        time.  The moves are in the observation's move and contact history and in the episode's
+        time; the physics, the rewards and success never change.  ``info["start_stage"]`` is the
+        stage's index.  Evaluation uses the default, all ``own``.
+
+        Raises:
+            ValueError: another task, or not ``len(START_STAGES)`` finite non-negative numbers
+                summing to 1.
+        """
+        if self.task != "locate_handle":
+            raise ValueError(f"easy starts exist for task 'locate_handle' only, not {self.task!r}")
+        p = np.asarray(probs, dtype=np.float64)
+        if p.shape != (len(START_STAGES),) or not np.all(np.isfinite(p)) or np.any(p < 0.0):
+            raise ValueError(
+                f"start stage probabilities {np.asarray(probs).tolist()} must be {len(START_STAGES)} "
+                f"finite numbers >= 0, one per stage {START_STAGES}"
+            )
+        if abs(float(p.sum()) - 1.0) > 1e-6:
+            raise ValueError(f"start stage probabilities {p.tolist()} sum to {p.sum():g}, not 1")
+        self.start_stage_probs = p / p.sum()
 
     def step(self, action: Any) -> tuple[FloatArray, float, bool, bool, dict[str, Any]]:
         """Run one guarded move (see the class docstring)."""
@@ -432,8 +475,11 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
         """The inner reset; the handle nearer (``EASY_HANDLE_DISTANCE``) for an easy start."""
         # Drawn every episode, used or not: common random numbers.
         draw, reversal, ladder = (float(v) for v in self.np_random.random(3))
-        self._easy_start = self.task == "locate_handle" and draw < self.easy_start_prob
-        self._easy_reversal = self._easy_start and reversal < self.easy_reversal
+        cumulative = np.cumsum(self.start_stage_probs)
+        stage = min(int(np.searchsorted(cumulative, draw, side="right")), len(START_STAGES) - 1)
+        self._start_stage = START_STAGES[stage] if self.task == "locate_handle" else "own"
+        self._easy_start = self._start_stage != "own"
+        self._easy_reversal = self._start_stage == "in_gap" and reversal < self.easy_reversal
         self._reversal_distance = _REVERSAL_DISTANCES[min(int(ladder * 3), 2)]
         if not self._easy_start:
             return self.inner.reset(seed=seed, options=options)
@@ -447,23 +493,32 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
             inner.handle_distance = saved
 
     def _easy_approach(self) -> None:
-        """An easy start's two moves before the first decision: touch the door, back 2 cm into the gap.
+        """A start stage's moves before the first decision (``START_STAGES``).
 
-        Both are needed: a sweep that starts at the touch (the tool lightly against the door)
-        ends at once on the door's friction or its drop misses the lever (8 of 8 such seeds
-        measured), so an easy start that stopped at the touch would teach nothing.
+        An ``in_gap`` start needs both the touch and the 2 cm back-off: a sweep that starts at the
+        touch (the tool lightly against the door) ends at once on the door's friction or its drop
+        misses the lever (8 of 8 such seeds measured), so that stage leaves the back-off to the
+        policy (``touched``) rather than skipping it.
         """
+        stage = START_STAGES.index(self._start_stage)
         forward = GuardedMove(DIRECTIONS[4].copy(), 0.2, SPEEDS[0])
         back = GuardedMove(DIRECTIONS[5].copy(), 0.02, SPEEDS[1])
-        moves = [forward, back]
+        moves = [forward, back][: max(0, 3 - stage)]
+        # The handle is on the robot's left for a positive offset (phase env's info).
+        toward = 1 if float(self._reset_info.get("handle_offset", 0.0)) > 0.0 else 0  # left / right
+        if self._start_stage == "at_neck":
+            moves.append(GuardedMove(DIRECTIONS[toward].copy(), DISTANCES[-1], SPEEDS[1]))
         if self._easy_reversal:
-            # The handle is on the robot's left for a positive offset (phase env's info).
-            away = 0 if float(self._reset_info.get("handle_offset", 0.0)) > 0.0 else 1  # right / left
-            moves.append(GuardedMove(DIRECTIONS[away].copy(), self._reversal_distance, SPEEDS[1]))
-        for move in moves:
-            if self._done:
-                return
-            self._run(move)
+            moves.append(GuardedMove(DIRECTIONS[1 - toward].copy(), self._reversal_distance, SPEEDS[1]))
+        # The horizon counts from the first decision: the approach never uses it up.
+        horizon, self.horizon_steps = self.horizon_steps, 2**62
+        try:
+            for move in moves:
+                if self._done:
+                    return
+                self._run(move)
+        finally:
+            self.horizon_steps = horizon
 
     # ------------------------------------------------------------------
     # The move
@@ -581,11 +636,19 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
             decisions=self.memory.decisions,
             touch_threshold=float(self.moves.threshold),
             easy_start=bool(self._easy_start),
+            start_stage=START_STAGES.index(self._start_stage),
             easy_reversal=bool(self._easy_reversal),
         )
         for name in self._reward_names:
             out.setdefault(name, 0.0)
         return out
+
+
+def _own_start_probs() -> FloatArray:
+    """Start stage probabilities with every start the task's own."""
+    probs = np.zeros(len(START_STAGES))
+    probs[-1] = 1.0
+    return probs
 
 
 def decode_action(action: Any, action_mode: str, max_distance: float) -> GuardedMove:

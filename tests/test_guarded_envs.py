@@ -17,6 +17,7 @@ from hexdoor_env.guarded_envs import (
     GUARDED_LOCATE_DOOR_ID,
     GUARDED_LOCATE_HANDLE_ID,
     SEARCH_BOXES,
+    START_STAGES,
 )
 from policies.guarded_search import GuardedSearchPolicy
 
@@ -208,6 +209,45 @@ def test_an_easy_start_is_in_the_gap_and_a_sweep_and_a_drop_take_the_pose() -> N
         door.unwrapped.set_easy_start_prob(0.5)
 
 
+def test_start_stages_put_the_tool_one_decision_farther_from_the_pose_each() -> None:
+    env = gym.make(GUARDED_LOCATE_HANDLE_ID)
+    base = env.unwrapped
+    contacts = {}
+    for stage, name in enumerate(START_STAGES):
+        probs = np.zeros(len(START_STAGES))
+        probs[stage] = 1.0
+        base.set_start_stage_probs(probs)
+        _, info = env.reset(seed=3)
+        assert info["start_stage"] == stage and info["easy_start"] == (name != "own")
+        if name != "own":
+            assert 0.2 <= abs(info["handle_offset"]) <= 0.6 + 0.05  # EASY_HANDLE_DISTANCE
+        contacts[name] = info["contact_events"]
+        if name == "at_neck":
+            # Door and neck felt before the first decision: one drop takes the pose.
+            _, _, terminated, _, info = env.step(_action("down", 0.1))
+            assert terminated and info["termination"] == "success"
+    assert contacts == {"at_neck": 2, "in_gap": 1, "touched": 1, "own_near": 0, "own": 0}
+    assert base.easy_start_prob == 0.0
+    base.set_easy_start_prob(0.25)
+    assert base.start_stage_probs.tolist() == [0.0, 0.25, 0.0, 0.0, 0.75]
+    with pytest.raises(ValueError, match="must be 5 finite numbers >= 0"):
+        base.set_start_stage_probs([0.5, 0.5])
+    with pytest.raises(ValueError, match="must be 5 finite numbers >= 0"):
+        base.set_start_stage_probs([1.5, -0.5, 0.0, 0.0, 0.0])
+    with pytest.raises(ValueError, match=r"sum to 0\.9, not 1"):
+        base.set_start_stage_probs([0.5, 0.4, 0.0, 0.0, 0.0])
+    env.close()
+
+
+def test_stage_probabilities_focus_on_the_level_and_keep_the_ones_before() -> None:
+    from train.curriculum import stage_probs
+
+    assert stage_probs(0, 5, 0.6) == [1.0, 0.0, 0.0, 0.0, 0.0]
+    assert stage_probs(2, 5, 0.6) == pytest.approx([0.2, 0.2, 0.6, 0.0, 0.0])
+    with pytest.raises(ValueError, match=r"level 5 must be in \[0, 5\)"):
+        stage_probs(5, 5, 0.6)
+
+
 def test_curriculum_settings_are_checked() -> None:
     from train.curriculum import CURRICULUM_KEYS, parse_curriculum
 
@@ -220,9 +260,13 @@ def test_curriculum_settings_are_checked() -> None:
         parse_curriculum({"advance_at": 1.5})
     with pytest.raises(ValueError, match=r"window=0\.5"):
         parse_curriculum({"window": 0.5})
+    with pytest.raises(ValueError, match=r"focus=1\.5"):
+        parse_curriculum({"focus": 1.5})
+    with pytest.raises(ValueError, match="staged=2 must be true or false"):
+        parse_curriculum({"staged": 2})
 
 
-def test_training_with_the_curriculum_sets_the_easy_starts(tmp_path) -> None:  # type: ignore[no-untyped-def]
+def test_training_with_the_staged_curriculum_sets_the_start_stages(tmp_path) -> None:  # type: ignore[no-untyped-def]
     import csv
 
     import yaml
@@ -246,9 +290,15 @@ def test_training_with_the_curriculum_sets_the_easy_starts(tmp_path) -> None:  #
         )
     )
     config = yaml.safe_load((result.run_dir / "config.yml").read_text())
-    assert config["curriculum"]["advance_at"] == 0.6
+    assert config["curriculum"]["staged"] == 1.0 and config["curriculum"]["advance_at"] == 0.8
     with (result.run_dir / "progress.csv").open() as f:
         rows = list(csv.DictReader(f))
-    shares = [float(r["curriculum/own_start_share"]) for r in rows if r.get("curriculum/own_start_share")]
-    # No success in 16 moves: the share of the task's own starts stays at the yml's start_share.
-    assert shares and shares[-1] == 0.0
+    levels = [float(r["curriculum/level"]) for r in rows if r.get("curriculum/level")]
+    # Fewer than a window (20) of episodes: the curriculum stays at its first level, at the neck.
+    assert levels and levels[-1] == 0.0
+    with next((result.run_dir / "monitor").glob("train_*.monitor.csv")).open() as f:
+        rows = list(csv.DictReader(line for line in f if not line.startswith("#")))
+    stages = [int(r["start_stage"]) for r in rows]
+    # SB3 resets the envs before the callback runs: the first episode is the task's own start.
+    assert stages[0] == START_STAGES.index("own") and len(stages) > 1
+    assert set(stages[1:]) == {0}

@@ -12,6 +12,13 @@ start as the policy succeeds, a reverse curriculum in the sense of Florensa et a
 * the share of the task's own starts begins at ``start_share`` and grows by ``step`` each time
   the training success rate over the last ``window`` episodes reaches ``advance_at``, up to 1.
 
+``staged: true`` runs the reverse curriculum one decision at a time instead, over the env's
+``START_STAGES`` (at the neck, in the gap, touched, the task's own start with the handle near,
+the task's own start).  At level L a share ``focus`` of the starts is stage L and the rest is
+spread evenly over the stages before it (so that what was learned stays in the data); the level
+advances when the success over the last ``window`` episodes that started at stage L reaches
+``advance_at``.  ``start_share`` and ``step`` are not used then.
+
 Only the training envs get easy starts; evaluations (``EvalCallback``, ``hexdoor eval``) use the
 task's own start.  The physics, the observation, the rewards and success never change.
 """
@@ -22,10 +29,17 @@ from collections import deque
 from collections.abc import Mapping
 from typing import Any
 
-__all__ = ["CURRICULUM_KEYS", "parse_curriculum", "start_curriculum_callback"]
+__all__ = ["CURRICULUM_KEYS", "parse_curriculum", "stage_probs", "start_curriculum_callback"]
 
 #: Keys of the yml's ``curriculum:`` section, with their defaults.
-CURRICULUM_KEYS: dict[str, float] = {"start_share": 0.0, "step": 0.25, "advance_at": 0.7, "window": 20}
+CURRICULUM_KEYS: dict[str, float] = {
+    "start_share": 0.0,
+    "step": 0.25,
+    "advance_at": 0.7,
+    "window": 20,
+    "staged": 0.0,
+    "focus": 0.6,
+}
 
 
 def parse_curriculum(value: Any) -> dict[str, float] | None:
@@ -44,31 +58,65 @@ def parse_curriculum(value: Any) -> dict[str, float] | None:
     if unknown:
         raise ValueError(f"unknown curriculum key(s) {sorted(unknown)}; known: {sorted(CURRICULUM_KEYS)}")
     out = {**CURRICULUM_KEYS, **{k: float(v) for k, v in value.items()}}
-    for key in ("start_share", "advance_at"):
+    for key in ("start_share", "advance_at", "focus"):
         if not 0.0 <= out[key] <= 1.0:
             raise ValueError(f"curriculum {key}={out[key]!r} must be in [0, 1]")
     if not 0.0 < out["step"] <= 1.0:
         raise ValueError(f"curriculum step={out['step']!r} must be in (0, 1]")
     if out["window"] < 1 or out["window"] != int(out["window"]):
         raise ValueError(f"curriculum window={out['window']!r} must be a whole number >= 1")
+    if out["staged"] not in (0.0, 1.0):
+        raise ValueError(f"curriculum staged={value.get('staged')!r} must be true or false")
     return out
+
+
+def stage_probs(level: int, n_stages: int, focus: float) -> list[float]:
+    """Start stage probabilities at curriculum ``level``: ``focus`` on it, the rest over the stages before.
+
+    Raises:
+        ValueError: ``level`` outside ``[0, n_stages)``.
+    """
+    if not 0 <= level < n_stages:
+        raise ValueError(f"curriculum level {level!r} must be in [0, {n_stages})")
+    probs = [0.0] * n_stages
+    if level == 0:
+        probs[0] = 1.0
+        return probs
+    probs[level] = focus
+    for earlier in range(level):
+        probs[earlier] = (1.0 - focus) / level
+    return probs
 
 
 def start_curriculum_callback(settings: Mapping[str, float], verbose: int = 0) -> Any:
     """A ``BaseCallback`` that runs the curriculum on the training envs (built lazily: SB3 imports torch)."""
     from stable_baselines3.common.callbacks import BaseCallback
 
+    from hexdoor_env.guarded_envs import START_STAGES
+
     class _Callback(BaseCallback):
         def __init__(self) -> None:
             super().__init__(verbose=verbose)
+            self.staged = bool(settings["staged"])
             self.share = float(settings["start_share"])
+            self.level = 0
             self.step = float(settings["step"])
+            self.focus = float(settings["focus"])
             self.advance_at = float(settings["advance_at"])
             self.window = int(settings["window"])
             self.recent: deque[float] = deque(maxlen=self.window)
-            self.stages: list[tuple[int, float]] = []  # (env step, share of the task's own starts)
+            # (env step, share of the task's own starts), or (env step, level) when staged
+            self.stages: list[tuple[int, float]] = []
 
         def _apply(self) -> None:
+            if self.staged:
+                probs = stage_probs(self.level, len(START_STAGES), self.focus)
+                self.training_env.env_method("set_start_stage_probs", probs)
+                self.stages.append((int(self.num_timesteps), float(self.level)))
+                if self.verbose:
+                    name = START_STAGES[self.level]
+                    print(f"curriculum: level {self.level} ({name}) at step {self.num_timesteps}")
+                return
             self.training_env.env_method("set_easy_start_prob", 1.0 - self.share)
             self.stages.append((int(self.num_timesteps), self.share))
             self.logger.record("curriculum/own_start_share", self.share)
@@ -80,10 +128,21 @@ def start_curriculum_callback(settings: Mapping[str, float], verbose: int = 0) -
 
         def _on_step(self) -> bool:
             for info in self.locals.get("infos", ()):
-                if "episode" in info:  # an episode ended (Monitor): easy and own starts alike
+                if "episode" not in info:
+                    continue
+                # An episode ended (Monitor): staged, only those that started at the current level.
+                if not self.staged or int(info.get("start_stage", -1)) == self.level:
                     self.recent.append(float(bool(info.get("is_success", False))))
             full = len(self.recent) == self.window
-            if self.share < 1.0 and full and sum(self.recent) / self.window >= self.advance_at:
+            rate = sum(self.recent) / self.window if full else 0.0
+            if self.staged:
+                if self.level < len(START_STAGES) - 1 and full and rate >= self.advance_at:
+                    self.level += 1
+                    self.recent.clear()
+                    self._apply()
+                self.logger.record("curriculum/level", self.level)
+                return True
+            if self.share < 1.0 and full and rate >= self.advance_at:
                 self.share = min(1.0, self.share + self.step)
                 self.recent.clear()
                 self._apply()

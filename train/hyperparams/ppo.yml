@@ -69,12 +69,18 @@ HexDoorLocateHandleGuarded-v0:
     contact_history: 2
     search_box: null
     easy_reversal: 0.0
+    # Success and the time cost only: the shaping term (the tool's distance to the turning pose)
+    # pulls a policy in the gap forward and down, off the lever's height, and a sweep from there
+    # feels no neck (run 14: 1 of 267 in-gap starts succeeded with it, docs/learning.md).
+    w_goal: 0.0
   policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]))"
-  # A start-state curriculum (train/curriculum.py): without it PPO met no success in 52 episodes.
+  # A reverse curriculum over the env's start stages, one decision at a time (train/curriculum.py,
+  # staged): without a curriculum PPO met no success in 52 episodes; with one jump from the gap to
+  # the task's own start (two decisions more) runs 6 and 11 fell from 65 % to 15-27 %.
   curriculum:
-    start_share: 0.0
-    step: 0.25
-    advance_at: 0.6
+    staged: true
+    focus: 0.6
+    advance_at: 0.8
     window: 20
 
 HexDoorLocateDoorGuarded-v0:
