@@ -21,8 +21,18 @@ from eval.sb3_adapter import SB3PolicyAdapter, model_run_config
 #: The env :func:`eval.harness.evaluate` runs unless told otherwise.
 DEFAULT_ENV_ID = "HexDoor-v0"
 #: ``env_kwargs`` of a run's config.yml that the harness sets itself (suite, horizon, rendering).
+#: ``horizon_steps`` is the decision-level envs' training cut of simulated time (90 s in the yml):
+#: an evaluation runs the registered horizon, as the expert's does.
 _HARNESS_ENV_KWARGS = frozenset(
-    {"scenario_distribution", "max_episode_steps", "render_mode", "width", "height", "shadows"}
+    {
+        "scenario_distribution",
+        "max_episode_steps",
+        "horizon_steps",
+        "render_mode",
+        "width",
+        "height",
+        "shadows",
+    }
 )
 
 
@@ -150,7 +160,8 @@ def resolve_env(
 
     A saved model whose training run's ``config.yml`` records ``env_id`` is evaluated on
     that env, with the run's ``env_kwargs`` (less those the harness sets itself: the
-    suite's ``scenario_distribution``, ``max_episode_steps``, rendering) under
+    suite's ``scenario_distribution``, ``max_episode_steps``, the decision-level envs'
+    training horizon ``horizon_steps``, rendering) under
     ``env_kwargs``.  ``env_id=None`` takes the recorded env, else :data:`DEFAULT_ENV_ID`.
 
     Raises:

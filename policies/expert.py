@@ -130,6 +130,16 @@ class ExpertParams:
     # handles up to ~1.04 m; above, it meets them side-on and the neck is never felt (1 of 8
     # doors with handles at 1.04-1.069 m opened).  4.5 cm up the rod spans 1.005-1.105 m.
     search_lifts: tuple[float, ...] = (0.0, 0.045)
+    # m, the reach of a far pass at the first lift, run last, when every pass to ``search_range``
+    # found nothing: from ``search_range`` out to this, on each side.  Wide doors with the robot
+    # off centre put handles 0.90-1.23 m from the start (10 of 24 `broad` doors ended
+    # handle_not_found at 0.85 m).  At or below ``search_range``: no far pass.
+    search_range_far: float = 1.35
+    # m, before the far pass leaves the door-lever gap where a sweep ended without a neck, the
+    # tool slides back along the door this far (over door it has just swept): a lever whose neck
+    # lies just past the sweep's end can have its tip (the model's levers: 13 cm) over the tool,
+    # and backing straight out caught the rod behind it (4 of 10 far passes, 160-197 N).
+    gap_exit_slide: float = 0.16
     lever_backoff: float = 0.05  # m, FG': back from the neck contact, shorter than a lever
     # m, downward search depth before "no handle here".  From the home height the horizontal rod
     # must come down onto the lever top of the lowest handle the scenario accepts (0.942 m: 9.7 cm);
@@ -240,6 +250,13 @@ class ExpertParams:
             raise ValueError(
                 f"ExpertParams.search_lifts={lifts!r} m must be one or more lifts in [-0.06, 0.06] m"
             )
+        if not (np.isfinite(self.gap_exit_slide) and 0.0 <= self.gap_exit_slide <= self.search_step):
+            raise ValueError(
+                f"ExpertParams.gap_exit_slide={self.gap_exit_slide!r} m must be in "
+                f"[0, search_step={self.search_step!r}] m"
+            )
+        if not (np.isfinite(self.search_range_far) and 0.0 <= self.search_range_far <= 2.0):
+            raise ValueError(f"ExpertParams.search_range_far={self.search_range_far!r} m must be in [0, 2] m")
         if not (np.isfinite(self.max_walk_lift) and 0.0 <= self.max_walk_lift <= 0.2):
             raise ValueError(f"ExpertParams.max_walk_lift={self.max_walk_lift!r} m must be in [0, 0.2] m")
         band_low, band_high = self.handle_band
@@ -775,32 +792,70 @@ class ExpertPolicy:
         """Phase 3 (Eqs 16-17): cycles right, then left, until the handle is felt.
 
         A pass searches both directions from the aligned start raised by one of
-        ``search_lifts``; the next pass runs only when one found nothing, with the phase's
-        timeout again.
+        ``search_lifts``, out to ``search_range``; then a far pass at the first lift searches
+        on from ``search_range`` to ``search_range_far``.  Each pass runs only when the ones
+        before found nothing, with the phase's timeout again.
         """
         self._set_phase("locate_handle")
         right, up, forward = self._door_axes()
         self._search_cycles = 0  # search cycles (touch, back off, move sideways), for evaluation
-        for k, lift in enumerate(self.params.search_lifts):
+        p = self.params
+        lifts = p.search_lifts
+        right_first, left_first = (1.0, -1.0), (-1.0, 1.0)
+        passes = [(lift, 0.0, p.search_range, right_first) for lift in lifts]
+        if p.search_range_far > p.search_range:
+            # Last, at the first lift; left first: the passes before ended on the left.
+            passes.append((lifts[0], p.search_range, p.search_range_far, left_first))
+        # (side, pass base) where the last sweep ended in the gap without a neck, or None
+        self._gap_end: tuple[float, FloatArray] | None = None
+        for k, (lift, start, reach, sides) in enumerate(passes):
             if k:
                 self._phase_start = self.time
             self.estimates["search_passes"] = k + 1
-            found = yield from self._search_pass(self.aligned_start + up * lift, right, up, forward)
+            base = self.aligned_start + up * lift
+            found = yield from self._search_pass(
+                base, right, up, forward, start=start, reach=reach, sides=sides, far=start > 0.0
+            )
             if found:
                 return
         raise _Stop("handle_not_found")
 
     def _search_pass(
-        self, base: FloatArray, right: FloatArray, up: FloatArray, forward: FloatArray
+        self,
+        base: FloatArray,
+        right: FloatArray,
+        up: FloatArray,
+        forward: FloatArray,
+        *,
+        start: float,
+        reach: float,
+        sides: tuple[float, float],
+        far: bool,
     ) -> Generator[FloatArray, FloatArray, bool]:
-        """One search, right then left from ``base``; True once the handle is found (Eq. 17)."""
+        """One search from ``start`` to ``reach`` m either side of ``base``, ``sides`` (+1 right) in order.
+
+        True once the handle is found (Eq. 17).  ``far``: the far pass, which goes on in the gap
+        from where the pass before ended when that is its first side's start (at its own
+        height), and otherwise leaves the gap by sliding back first (``gap_exit_slide``); the
+        passes before keep the route their numbers were measured on.
+        """
         p = self.params
-        for side in (1.0, -1.0):
-            # Back to the pass's start at the start of each direction.
-            yield from self._move_to(base)
-            travelled = 0.0
+        for k, side in enumerate(sides):
+            gap_end = self._gap_end
+            if far and k == 0 and gap_end is not None and gap_end[0] == side:
+                # The pass before ended in the gap at this side's start: go on from there, moved
+                # straight to this pass's height (leaving the gap is what caught the rod).
+                yield from self._move_to(self.position + (base - gap_end[1]))
+            else:
+                if far and gap_end is not None:
+                    exit_to = self.position - gap_end[0] * right * p.gap_exit_slide
+                    yield from self._move_to(exit_to)
+                # To the pass's start on this side at the start of each direction.
+                yield from self._move_to(base + side * right * start)
+            self._gap_end = None
+            travelled = start
             previous_touch: FloatArray | None = None  # the previous cycle's door-face touch
-            while travelled < p.search_range:
+            while travelled < reach:
                 self._search_cycles += 1
                 self.estimates["search_cycles"] = self._search_cycles
                 # 4a: touch the door, back off into the gap between door and lever.
@@ -814,7 +869,7 @@ class ExpertPolicy:
                 gap_pos = hit - forward * p.gap_backoff
                 yield from self._move_to(gap_pos)
                 # 4b: sideways up to one search step; a pulse on X_R is the lever's neck.
-                step = min(p.search_step, p.search_range - travelled)
+                step = min(p.search_step, reach - travelled)
                 neck = yield from self._guarded(
                     side * right, step, self._pulse(0, -side), speed=p.search_speed
                 )
@@ -842,6 +897,8 @@ class ExpertPolicy:
                 self._handle_found(side, e_prime, f_pos, lever, right, up)
                 self._check_handle_height()
                 return True
+            else:  # the sweep reached ``reach`` without a neck: the tool is in the gap there
+                self._gap_end = (side, base)
         return False
 
     def _handle_found(

@@ -451,19 +451,36 @@ def test_the_turn_and_push_checks_are_range_checked() -> None:
         ("search_lifts", (), r"one or more lifts in \[-0.06, 0.06\] m"),
         ("search_lifts", (0.0, 0.1), r"one or more lifts in \[-0.06, 0.06\] m"),
         ("max_walk_lift", 0.3, r"\[0, 0.2\] m"),
+        ("search_range_far", 2.5, r"\[0, 2\] m"),
+        ("gap_exit_slide", 0.3, r"\[0, search_step=0.25\] m"),
     ):
         with pytest.raises(ValueError, match=rf"ExpertParams\.{field}={re.escape(repr(value))} .*{allowed}"):
             ExpertParams(**{field: value})
 
 
-def test_a_handle_near_the_highest_accepted_height_is_found_by_a_raised_pass_and_opened() -> None:
-    # At 1.06 m the horizontal rod meets the lever side-on from the home height and the first pass
-    # finds no neck; the pass 4.5 cm up does.  The walk-through then rises no more than
-    # max_walk_lift (this handle would need 0.15 m).
-    result = run_expert({**NOISELESS, "handle_height": 1.06, "door_yaw_deg": 0.0, "handle_side": "right"})
+@pytest.mark.parametrize(
+    ("scenario", "passes"),
+    [
+        # At 1.06 m the horizontal rod meets the lever side-on from the home height and the first
+        # pass finds no neck; the pass 4.5 cm up does.  The walk-through then rises no more than
+        # max_walk_lift (this handle would need 0.15 m).
+        ({"handle_height": 1.06}, 2),
+        # A 1.8 m door with the robot 0.3 m left of its centre: the right-hand handle is about
+        # 1.1 m to the right, past the 0.85 m either side of the first two passes; the far pass
+        # (0.85-1.35 m, at the first height) finds it.
+        ({"door_width": 1.8, "lateral_offset": 0.3}, 3),
+    ],
+    ids=["high-handle-raised-pass", "far-handle-far-pass"],
+)
+def test_a_handle_the_first_pass_misses_is_found_by_a_later_pass_and_opened(
+    scenario: dict, passes: int
+) -> None:
+    result = run_expert(
+        {**NOISELESS, "door_yaw_deg": 0.0, "handle_side": "right", **scenario}, max_steps=15000
+    )
     info, expert = result["info"], result["expert"]
     assert info["termination"] == "success", (info["termination"], expert.stop_reason)
-    assert expert.estimates["search_passes"] == 2
+    assert expert.estimates["search_passes"] == passes
     _, handle_err = _errors(result)
     assert handle_err < 10.0
     assert info["peak_tool_force"] < 250.0

@@ -262,6 +262,8 @@ def test_curriculum_settings_are_checked() -> None:
         parse_curriculum({"window": 0.5})
     with pytest.raises(ValueError, match=r"focus=1\.5"):
         parse_curriculum({"focus": 1.5})
+    with pytest.raises(ValueError, match=r"level=1\.5 must be a whole number"):
+        parse_curriculum({"level": 1.5})
     with pytest.raises(ValueError, match="staged=2 must be true or false"):
         parse_curriculum({"staged": 2})
 

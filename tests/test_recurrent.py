@@ -263,7 +263,8 @@ def test_eval_takes_the_env_of_the_run_and_refuses_another(
 
 def test_resolve_env_uses_the_recorded_env_kwargs(stacked_run: Path, tmp_path: Path) -> None:
     shutil.copy(stacked_run / "best_model.zip", tmp_path / "best_model.zip")
-    config = {"env_id": "HexDoorLocateDoor-v0", "env_kwargs": {"a": 1, "b": 2, "max_episode_steps": 9}}
+    saved = {"a": 1, "b": 2, "max_episode_steps": 9, "horizon_steps": 4500}  # the last two: training cuts
+    config = {"env_id": "HexDoorLocateDoor-v0", "env_kwargs": saved}
     (tmp_path / "config.yml").write_text(yaml.safe_dump(config))
     spec = str(tmp_path)
     assert resolve_env(spec) == ("HexDoorLocateDoor-v0", {"a": 1, "b": 2})  # the harness sets the horizon

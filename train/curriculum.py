@@ -17,7 +17,8 @@ start as the policy succeeds, a reverse curriculum in the sense of Florensa et a
 the task's own start).  At level L a share ``focus`` of the starts is stage L and the rest is
 spread evenly over the stages before it (so that what was learned stays in the data); the level
 advances when the success over the last ``window`` episodes that started at stage L reaches
-``advance_at``.  ``start_share`` and ``step`` are not used then.
+``advance_at``.  ``level`` is the first level (a resumed run's).  ``start_share`` and ``step``
+are not used then.
 
 Only the training envs get easy starts; evaluations (``EvalCallback``, ``hexdoor eval``) use the
 task's own start.  The physics, the observation, the rewards and success never change.
@@ -39,6 +40,7 @@ CURRICULUM_KEYS: dict[str, float] = {
     "window": 20,
     "staged": 0.0,
     "focus": 0.6,
+    "level": 0.0,
 }
 
 
@@ -65,6 +67,8 @@ def parse_curriculum(value: Any) -> dict[str, float] | None:
         raise ValueError(f"curriculum step={out['step']!r} must be in (0, 1]")
     if out["window"] < 1 or out["window"] != int(out["window"]):
         raise ValueError(f"curriculum window={out['window']!r} must be a whole number >= 1")
+    if out["level"] < 0 or out["level"] != int(out["level"]):
+        raise ValueError(f"curriculum level={out['level']!r} must be a whole number >= 0")
     if out["staged"] not in (0.0, 1.0):
         raise ValueError(f"curriculum staged={value.get('staged')!r} must be true or false")
     return out
@@ -99,7 +103,7 @@ def start_curriculum_callback(settings: Mapping[str, float], verbose: int = 0) -
             super().__init__(verbose=verbose)
             self.staged = bool(settings["staged"])
             self.share = float(settings["start_share"])
-            self.level = 0
+            self.level = int(settings["level"])  # a resumed run starts where it stopped
             self.step = float(settings["step"])
             self.focus = float(settings["focus"])
             self.advance_at = float(settings["advance_at"])

@@ -19,28 +19,34 @@ hyperparams:
   max_grad_norm: 0.5
   policy_kwargs: dict(net_arch=dict(pi=[64, 64], vf=[64, 64]))
 env_kwargs:
+  horizon_steps: 4500
   base_observation: false
   contact_history: 2
+  search_box: null
+  easy_reversal: 0.0
+  w_goal: 0.0
 max_episode_steps: 12
 frame_stack: 1
 curriculum:
   start_share: 0.0
   step: 0.25
-  advance_at: 0.6
+  advance_at: 0.8
   window: 20.0
+  staged: 1.0
+  focus: 0.6
 residual: null
 resumed_from: null
 init: null
 eval:
-  freq: 2048
-  episodes: 4
+  freq: 0
+  episodes: 5
 checkpoints:
-  freq: 2048
+  freq: 1024
   replay_buffer: false
 vec_env: auto
 device: cpu
 threads: 1
-tensorboard: 'tensorboard is not installed: no TensorBoard logs (pip install -e ''.[train]'')'
+tensorboard: 'tensorboard is not installed: no TensorBoard logs (pip install -e ''.[tensorboard]'')'
 versions:
   python: 3.11.7
   mujoco: 4.1.0
@@ -48,9 +54,4 @@ versions:
   gymnasium: 1.4.0
   stable_baselines3: 2.9.2
   torch: 2.13.0+cpu
-train_env_kwargs:
-  horizon_steps: 4500
-  base_observation: false
-  contact_history: 2
-kept_checkpoint: checkpoints/rl_model_2048_steps.zip of the run (2,048 moves, before
-  the policy collapsed)
+kept_checkpoint: final/model.zip of the run (10,240 moves, 4,004 s on 2 workers)
