@@ -231,7 +231,6 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
     _done: bool
     _last_info: dict[str, Any]
     _sums: dict[str, float]
-    _easy_start: bool = False
     _start_stage: str = "own"
     _easy_reversal: bool = False
     _reversal_distance: float = 0.4
@@ -350,9 +349,7 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
         """Reset the inner env (same seed, same scenario) and tare the sensor; see the class docstring."""
         super().reset(seed=seed)
         obs, info = self._inner_reset(seed, options)
-        easy, stage, reversal = self._easy_start, self._start_stage, self._easy_reversal
-        self._clear_episode()
-        self._easy_start, self._start_stage, self._easy_reversal = easy, stage, reversal
+        self._clear_episode()  # the start drawn by _inner_reset stays
         self._obs = obs
         self._sim_time0 = float(info["sim_time"])
         self.moves.start(obs, threshold=self.touch_force)
@@ -397,6 +394,11 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
         probs[START_STAGES.index("in_gap")] = float(prob)
         probs[START_STAGES.index("own")] = 1.0 - float(prob)
         self.set_start_stage_probs(probs)
+
+    @property
+    def _easy_start(self) -> bool:
+        """Whether this episode started at a stage other than the task's own."""
+        return self._start_stage != "own"
 
     @property
     def easy_start_prob(self) -> float:
@@ -478,7 +480,6 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
         cumulative = np.cumsum(self.start_stage_probs)
         stage = min(int(np.searchsorted(cumulative, draw, side="right")), len(START_STAGES) - 1)
         self._start_stage = START_STAGES[stage] if self.task == "locate_handle" else "own"
-        self._easy_start = self._start_stage != "own"
         self._easy_reversal = self._start_stage == "in_gap" and reversal < self.easy_reversal
         self._reversal_distance = _REVERSAL_DISTANCES[min(int(ladder * 3), 2)]
         if not self._easy_start:
