@@ -32,3 +32,7 @@ register_phase_envs()
 from hexdoor_env.guarded_envs import register_guarded_envs  # noqa: E402  (after the base id)
 
 register_guarded_envs()
+
+from hexdoor_env.contact_memory import register_memory_envs  # noqa: E402
+
+register_memory_envs()

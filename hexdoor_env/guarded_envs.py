@@ -107,7 +107,8 @@ _REVERSAL_DISTANCES = (0.4, 0.8, 1.6)
 EASY_HANDLE_DISTANCE = (0.2, 0.6)
 #: The start stages of a training curriculum (:meth:`GuardedMoveEnv.set_start_stage_probs`),
 #: nearest the goal first: the moves the env runs before the first decision, with the handle
-#: ``EASY_HANDLE_DISTANCE`` away, except in ``own`` (the task's own start and handle distance).
+#: ``stage_handle_distance`` away (default ``EASY_HANDLE_DISTANCE``), except in ``own`` (the
+#: task's own start and handle distance).
 #: ``at_neck``: touch the door, back 2 cm into the gap, sweep toward the handle until the neck
 #: pushes back; ``in_gap``: touch, back 2 cm (the easy start); ``touched``: touch only;
 #: ``own_near``: no move, the handle near; ``own``: the task's own start.
@@ -209,6 +210,7 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
     | max_distance | 1.6 | m, longest move of the continuous action |
     | search_box | ``SEARCH_BOXES[task]`` | m, (x_lo, x_hi, y_lo, y_hi, z_lo, z_hi) about the start |
     | easy_reversal | 0.0 | share of easy starts that also sweep away from the handle (training) |
+    | stage_handle_distance | (0.2, 0.6) | m, handle distance of the start stages but ``own`` (training) |
     | w_time | 0.1 | reward per simulated second (a cost) |
     | horizon_steps | inner's | 50 Hz steps of simulated time before truncation (12000 / 4000) |
     | base_observation | True | include the 49-float 50 Hz observation (False: only its tared wrench) |
@@ -251,6 +253,7 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
         base_observation: bool = True,
         search_box: tuple[float, float, float, float, float, float] | str | None = "default",
         easy_reversal: float = 0.0,
+        stage_handle_distance: tuple[float, float] = EASY_HANDLE_DISTANCE,
         render_mode: str | None = None,
         **inner_kwargs: Any,
     ) -> None:
@@ -268,6 +271,7 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
             base_observation=base_observation,
             search_box=search_box,
             easy_reversal=easy_reversal,
+            stage_handle_distance=stage_handle_distance,
             render_mode=render_mode,
             **inner_kwargs,
         )
@@ -294,6 +298,7 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
         if not (math.isfinite(easy_reversal) and 0.0 <= easy_reversal <= 1.0):
             raise ValueError(f"easy_reversal={easy_reversal!r} must be in [0, 1]")
         self.easy_reversal = float(easy_reversal)
+        self.stage_handle_distance = _checked_distance_range(stage_handle_distance)
         horizon = default_horizon if horizon_steps is None else int(horizon_steps)
         if horizon < 1:
             raise ValueError(f"horizon_steps={horizon_steps!r} must be >= 1")
@@ -409,7 +414,9 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
         """Draw the next episodes' starts from ``START_STAGES`` with these probabilities (training).
 
         ``locate_handle`` only.  A stage other than ``own`` puts the handle
-        ``EASY_HANDLE_DISTANCE`` away and runs that stage's moves before the first decision
+        ``stage_handle_distance`` away (the constructor's, default ``EASY_HANDLE_DISTANCE``:
+        0.2-0.6 m; the task's own range, 0.2-1.5 m, teaches the long searches from the first
+        stages on) and runs that stage's moves before the first decision
         (``START_STAGES``); each stage is one decision farther from the goal than the one before,
         so that a reverse curriculum (``train/curriculum.py``, ``staged``) can add one decision at a
         time.  The moves are in the observation's move and contact history and in the episode's
@@ -474,7 +481,7 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
     def _inner_reset(
         self, seed: int | None, options: Mapping[str, Any] | None
     ) -> tuple[FloatArray, dict[str, Any]]:
-        """The inner reset; the handle nearer (``EASY_HANDLE_DISTANCE``) for an easy start."""
+        """The inner reset; the handle ``stage_handle_distance`` away for a start stage but ``own``."""
         # Drawn every episode, used or not: common random numbers.
         draw, reversal, ladder = (float(v) for v in self.np_random.random(3))
         cumulative = np.cumsum(self.start_stage_probs)
@@ -487,7 +494,7 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
         inner = self.inner
         assert isinstance(inner, HexDoorLocateHandleEnv)
         saved = inner.handle_distance
-        inner.handle_distance = EASY_HANDLE_DISTANCE
+        inner.handle_distance = self.stage_handle_distance
         try:
             return inner.reset(seed=seed, options=options)
         finally:
@@ -643,6 +650,21 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
         for name in self._reward_names:
             out.setdefault(name, 0.0)
         return out
+
+
+def _checked_distance_range(value: Any) -> tuple[float, float]:
+    """``stage_handle_distance`` as (low, high) m.
+
+    Raises:
+        ValueError: not two finite numbers with 0 <= low <= high.
+    """
+    try:
+        lo, hi = (float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ValueError(f"stage_handle_distance={value!r} must be (low, high) in m") from None
+    if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 <= lo <= hi):
+        raise ValueError(f"stage_handle_distance={value!r} must be (low, high) m with 0 <= low <= high")
+    return lo, hi
 
 
 def _own_start_probs() -> FloatArray:

@@ -467,6 +467,11 @@ class ScenarioDistribution:
         object.__setattr__(self, "choice", MappingProxyType(choice))
         object.__setattr__(self, "fixed", MappingProxyType(dict(self.fixed)))
 
+    def __reduce__(self) -> tuple[Any, ...]:
+        # The frozen mappings do not pickle; their plain copies rebuild an equal distribution
+        # (copy.deepcopy, which Gymnasium's wrappers apply to an env's spec, goes this way too).
+        return (type(self), (dict(self.uniform), dict(self.choice), dict(self.fixed)))
+
     def sample(self, rng: np.random.Generator, pinned: Mapping[str, object] | None = None) -> Scenario:
         """Draw one scenario.
 

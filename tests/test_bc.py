@@ -197,3 +197,56 @@ def test_bc_of_a_decision_level_search_clones_its_discrete_moves(tmp_path):
     assert model.observation_space.shape == (6 + 3 + 8 + 16 + 6 + 2,)
     action, _ = model.predict(np.zeros((1, 41)), deterministic=True)
     assert action.shape == (1, 2)
+
+
+def test_dagger_labels_the_clone_s_roll_outs_with_the_shadow_expert_and_refits(bc_run, tmp_path):
+    from stable_baselines3 import PPO
+
+    from tests.demo_data import SUITE, direct_rollout
+    from train.dagger import DaggerConfig, label_episode, run_dagger
+
+    # With the expert driving every step (beta 1) the episode is the expert's own, so the
+    # shadow's labels are its actions there, bit for bit.
+    job = {
+        "model": str(bc_run.model_path),
+        "env_id": ENV_ID,
+        "env_kwargs": {},
+        "suite": SUITE,
+        "seed": 5000,
+        "beta": 1.0,
+        "max_steps": 30,
+    }
+    labelled = label_episode(job)
+    direct = direct_rollout(5000, horizon=30)
+    assert labelled["steps"] == 30
+    np.testing.assert_array_equal(labelled["labels"], direct["actions"].astype(np.float32))
+    np.testing.assert_array_equal(labelled["obs"], direct["observations"][:-1])
+    result = run_dagger(
+        DaggerConfig(
+            env_id=ENV_ID,
+            init=bc_run.run_dir,
+            iterations=1,
+            episodes=2,
+            seed=5000,
+            epochs=2,
+            batch_size=32,
+            workers=1,
+            max_steps=30,
+            log_folder=tmp_path,
+            verbose=0,
+        )
+    )
+    run = result.run_dir
+    rows = list(csv.DictReader((run / "dagger.csv").open()))
+    assert len(rows) == 1 and int(rows[0]["labelled_steps"]) == 60 and int(rows[0]["data_steps"]) == 120 + 60
+    assert result.samples == 180 and len(list(csv.DictReader((run / "bc_loss.csv").open()))) == 2
+    for name in ("best_model.zip", "iter_1/best_model.zip", "vecnormalize.pkl", "config.yml", "command.txt"):
+        assert (run / name).is_file(), name
+    assert yaml.safe_load((run / "config.yml").read_text())["env_id"] == ENV_ID
+    PPO.load(str(run / "best_model.zip"), device="cpu")
+    with pytest.raises(ValueError, match="trained on 'HexDoorLocateHandle-v0', not 'HexDoorLocateDoor-v0'"):
+        run_dagger(DaggerConfig(env_id="HexDoorLocateDoor-v0", init=bc_run.run_dir, log_folder=tmp_path))
+    with pytest.raises(FileNotFoundError, match=r"best_model\.zip and vecnormalize\.pkl"):
+        run_dagger(DaggerConfig(env_id=ENV_ID, init=tmp_path / "nothing", log_folder=tmp_path))
+    with pytest.raises(ValueError, match=r"beta=1\.5 must be in \[0, 1\]"):
+        run_dagger(DaggerConfig(env_id=ENV_ID, init=bc_run.run_dir, beta=1.5, log_folder=tmp_path))

@@ -239,6 +239,31 @@ def test_start_stages_put_the_tool_one_decision_farther_from_the_pose_each() -> 
     env.close()
 
 
+def test_the_stages_can_place_the_handle_as_far_as_the_task_does() -> None:
+    # A far handle on the other side from the in-gap tool: a wrong-way sweep, two sweeps back
+    # past the start and a drop take the pose inside the training horizon (90 s).
+    env = gym.make(GUARDED_LOCATE_HANDLE_ID, stage_handle_distance=[1.3, 1.5], horizon_steps=4500)
+    base = env.unwrapped
+    base.set_start_stage_probs([0.0, 1.0, 0.0, 0.0, 0.0])
+    _, info = env.reset(seed=1)
+    assert info["start_stage"] == START_STAGES.index("in_gap")
+    assert 1.3 <= abs(info["handle_offset"]) <= 1.5 + 0.05  # tool to axis, as above
+    toward = "right" if info["handle_offset"] < 0.0 else "left"
+    away = "left" if toward == "right" else "right"
+    outcomes = []
+    for direction, distance in ((away, 1.6), (toward, 1.6), (toward, 1.6), ("down", 0.2)):
+        _, _, terminated, truncated, info = env.step(_action(direction, distance))
+        outcomes.append(info["move_outcome"])
+        if terminated or truncated:
+            break
+    assert outcomes[:3] == ["arrived", "arrived", "pulse"]  # the neck stops the third sweep
+    assert terminated and info["termination"] == "success"
+    env.close()
+    for bad in ([0.5, 0.2], [-0.1, 0.5], [0.2, float("nan")], "far"):
+        with pytest.raises(ValueError, match="stage_handle_distance="):
+            gym.make(GUARDED_LOCATE_HANDLE_ID, stage_handle_distance=bad)
+
+
 def test_stage_probabilities_focus_on_the_level_and_keep_the_ones_before() -> None:
     from train.curriculum import stage_probs
 

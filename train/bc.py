@@ -61,6 +61,7 @@ __all__ = [
     "BCResult",
     "add_bc_arguments",
     "check_dataset_env",
+    "fit_actor",
     "run_cli",
     "train_bc",
 ]
@@ -243,6 +244,75 @@ def _write_config(run_dir: Path, config: BCConfig, entry: dict[str, Any], extra:
     (run_dir / "command.txt").write_text(shlex.join(command) + "\n", encoding="utf-8")
 
 
+def fit_actor(
+    model: Any,
+    target: str,
+    obs: np.ndarray,
+    actions: np.ndarray,
+    *,
+    epochs: int,
+    batch_size: int,
+    lr: float,
+    seed: int,
+    loss_path: Path,
+    verbose: int = 1,
+) -> tuple[list[float], list[float], float]:
+    """Train ``model``'s actor on (normalised ``obs``, ``actions``) by the target's likelihood loss.
+
+    Writes ``loss_path`` (epoch, loss, action error, wall s; appended to if it exists, so that
+    successive fits of one run, as DAgger's, share one file).  Returns the per-epoch losses,
+    action errors and the wall time.
+    """
+    import torch
+
+    from train.finetune import actor_parameters
+
+    policy = model.policy
+    policy.set_training_mode(True)
+    device = policy.device
+    obs_t = torch.as_tensor(obs, dtype=torch.float32, device=device)
+    scaled = policy.scale_action(actions) if target == "sac" else actions
+    act_t = torch.as_tensor(np.asarray(scaled), dtype=torch.float32, device=device)
+    params = [p for _, p in actor_parameters(model)]
+    optimizer = torch.optim.Adam(params, lr=lr)
+    loss_fn = _loss_fn(model, target)
+    generator = torch.Generator().manual_seed(seed)
+    n = obs_t.shape[0]
+    losses: list[float] = []
+    mses: list[float] = []
+    start = time.perf_counter()
+    new_file = not loss_path.is_file()
+    first_epoch = 1
+    if not new_file:
+        with loss_path.open(encoding="utf-8") as f:
+            first_epoch = sum(1 for _ in f)  # the header and one row per earlier epoch
+    with loss_path.open("a", newline="", encoding="utf-8") as f:
+        writer = csv.writer(f)
+        if new_file:
+            writer.writerow(["epoch", "loss", "action_mse", "wall_s"])
+        for epoch in range(first_epoch, first_epoch + epochs):
+            order = torch.randperm(n, generator=generator).to(device)
+            total = total_mse = 0.0
+            for i in range(0, n, batch_size):
+                idx = order[i : i + batch_size]
+                loss, mse = loss_fn(obs_t[idx], act_t[idx])
+                optimizer.zero_grad()
+                loss.backward()
+                optimizer.step()
+                total += float(loss.detach()) * len(idx)
+                total_mse += float(mse.detach()) * len(idx)
+            losses.append(total / n)
+            mses.append(total_mse / n)
+            wall = time.perf_counter() - start
+            writer.writerow([epoch, f"{losses[-1]:.9g}", f"{mses[-1]:.9g}", f"{wall:.3f}"])
+            f.flush()
+            if verbose:
+                last = first_epoch + epochs - 1
+                print(f"epoch {epoch:>4}/{last}  loss {losses[-1]:+.5f}  action error {mses[-1]:.6f}")
+    policy.set_training_mode(False)
+    return losses, mses, time.perf_counter() - start
+
+
 def train_bc(config: BCConfig) -> BCResult:
     """Clone the dataset into an SB3 model; see the module docstring for what it writes.
 
@@ -315,46 +385,18 @@ def train_bc(config: BCConfig) -> BCResult:
             },
         },
     )
-    policy = model.policy
-    policy.set_training_mode(True)
-    device = policy.device
-    obs_t = torch.as_tensor(venv.normalize_obs(obs), dtype=torch.float32, device=device)
-    scaled = policy.scale_action(actions) if config.target == "sac" else actions
-    act_t = torch.as_tensor(np.asarray(scaled), dtype=torch.float32, device=device)
-    from train.finetune import actor_parameters
-
-    params = [p for _, p in actor_parameters(model)]
-    optimizer = torch.optim.Adam(params, lr=config.lr)
-    loss_fn = _loss_fn(model, config.target)
-    generator = torch.Generator().manual_seed(config.seed)
-    n = obs_t.shape[0]
-    losses: list[float] = []
-    mses: list[float] = []
-    start = time.perf_counter()
-    with (run_dir / LOSS_FILE).open("w", newline="", encoding="utf-8") as f:
-        writer = csv.writer(f)
-        writer.writerow(["epoch", "loss", "action_mse", "wall_s"])
-        for epoch in range(1, config.epochs + 1):
-            order = torch.randperm(n, generator=generator).to(device)
-            total = total_mse = 0.0
-            for i in range(0, n, config.batch_size):
-                idx = order[i : i + config.batch_size]
-                loss, mse = loss_fn(obs_t[idx], act_t[idx])
-                optimizer.zero_grad()
-                loss.backward()
-                optimizer.step()
-                total += float(loss.detach()) * len(idx)
-                total_mse += float(mse.detach()) * len(idx)
-            losses.append(total / n)
-            mses.append(total_mse / n)
-            wall = time.perf_counter() - start
-            writer.writerow([epoch, f"{losses[-1]:.9g}", f"{mses[-1]:.9g}", f"{wall:.3f}"])
-            f.flush()
-            if config.verbose:
-                print(
-                    f"epoch {epoch:>4}/{config.epochs}  loss {losses[-1]:+.5f}  action error {mses[-1]:.6f}"
-                )
-    policy.set_training_mode(False)
+    losses, mses, wall = fit_actor(
+        model,
+        config.target,
+        venv.normalize_obs(obs),
+        actions,
+        epochs=config.epochs,
+        batch_size=config.batch_size,
+        lr=config.lr,
+        seed=config.seed,
+        loss_path=run_dir / LOSS_FILE,
+        verbose=config.verbose,
+    )
     model_path = run_dir / "best_model.zip"
     model.save(model_path)
     norm_path = run_dir / "vecnormalize.pkl"
@@ -366,8 +408,8 @@ def train_bc(config: BCConfig) -> BCResult:
         vecnormalize_path=norm_path,
         losses=losses,
         action_mse=mses,
-        samples=int(n),
-        wall_s=time.perf_counter() - start,
+        samples=len(obs),
+        wall_s=wall,
     )
 
 

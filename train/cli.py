@@ -10,6 +10,8 @@ Examples::
     hexdoor train --algo ppo --env HexDoorLocateHandle-v0 --frame-stack 4
     hexdoor train --algo bc --env HexDoorLocateHandle-v0 --dataset hexdoor/locate-handle/expert-v0
     hexdoor train --algo ppo --env HexDoorLocateHandle-v0 --init logs/bc/HexDoorLocateHandle-v0_1
+    hexdoor train --algo dagger --env HexDoorLocateHandleMemory-v0 --seed 9000 \
+        --init logs/bc/HexDoorLocateHandleMemory-v0_1
     python -m train.cli --algo ppo --env HexDoor-v0 --timesteps 2048 --eval-freq 1024 --max-episode-steps 200
 
 Hyperparameters come from ``train/hyperparams/<algo>.yml`` (keyed by env id, as in
@@ -35,9 +37,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--algo",
         required=True,
-        choices=["ppo", "sac", "recurrent_ppo", "bc"],
+        choices=["ppo", "sac", "recurrent_ppo", "bc", "dagger"],
         help="algorithm (recurrent_ppo: sb3-contrib's RecurrentPPO with an LSTM policy; bc: behaviour "
-        "cloning of a Minari dataset into a PPO or SAC model, train/bc.py)",
+        "cloning of a Minari dataset into a PPO or SAC model, train/bc.py; dagger: DAgger on a BC run "
+        "given by --init, the expert labelling the clone's roll-outs, train/dagger.py)",
     )
     p.add_argument("--env", required=True, help="env id, e.g. HexDoorLocateHandle-v0, HexDoorLocateDoor-v0")
     p.add_argument("--timesteps", type=int, default=None, help="env steps to train (default: the yml's)")
@@ -87,8 +90,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("-v", "--verbose", type=int, default=0, help="SB3 verbosity (0, 1, 2)")
     from train.bc import add_bc_arguments
+    from train.dagger import add_dagger_arguments
 
     add_bc_arguments(p)
+    add_dagger_arguments(p)
     return p
 
 
@@ -100,6 +105,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         from train.bc import run_cli
 
         return run_cli(args, args_list)
+    if args.algo == "dagger":
+        from train.dagger import run_cli as run_dagger_cli
+
+        return run_dagger_cli(args, args_list)
     from train.trainer import TrainConfig, parse_assignments, train
 
     try:

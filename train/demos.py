@@ -100,6 +100,8 @@ TASKS: Mapping[str, str] = {
     "HexDoor-v0": "full",
     "HexDoorLocateHandle-v0": "locate-handle",
     "HexDoorLocateDoor-v0": "locate-door",
+    "HexDoorLocateHandleMemory-v0": "locate-handle-memory",
+    "HexDoorLocateDoorMemory-v0": "locate-door-memory",
 }
 DEFAULT_DATASET_IDS: Mapping[str, str] = {env: f"hexdoor/{task}/expert-v0" for env, task in TASKS.items()}
 #: ``info["termination"]`` -> the recorded integer (``None``: not terminated).  Fixed: a new

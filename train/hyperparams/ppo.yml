@@ -38,6 +38,16 @@ HexDoorLocateDoor-v0:
   <<: *default
   n_timesteps: !!float 3e6
 
+# The 50 Hz phase envs with the sensor-only search memory in the observation
+# (hexdoor_env/contact_memory.py): the targets of behaviour cloning at 50 Hz.
+HexDoorLocateHandleMemory-v0:
+  <<: *default
+  n_timesteps: !!float 3e6
+
+HexDoorLocateDoorMemory-v0:
+  <<: *default
+  n_timesteps: !!float 3e6
+
 HexDoor-v0:
   <<: *default
   n_timesteps: !!float 1e7
