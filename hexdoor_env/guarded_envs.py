@@ -478,6 +478,51 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
         """The policy's safe stop: the next move ends the episode ``blocked``."""
         self.inner.declare_blocked()
 
+    def mirror_spec(self) -> dict[str, list[Any]]:
+        """The left-right mirror of the observation and the action (``train/mirror.py``).
+
+        Mirroring the world in the odometry frame's y-z plane (x -> -x) maps an observation
+        ``o`` to ``sign * o[perm]`` (forces, tips and directions change the sign of x; the
+        torque, a pseudo-vector, keeps Mx and changes My and Mz; the explored extent's lowest
+        and highest x swap, negated) and the discrete action's direction logits right <-> left
+        (``logit_perm``, over the concatenated logits of ``MultiDiscrete([6, 8])``).
+
+        Raises:
+            ValueError: ``base_observation=True`` (the leg-major proprioception mirrors the legs
+                too, not written) or ``action_mode="continuous"``.
+        """
+        if self.base_observation or self.action_mode != "discrete":
+            raise ValueError(
+                "mirror_spec needs base_observation=False and action_mode='discrete' "
+                f"(got {self.base_observation}, {self.action_mode!r})"
+            )
+        vector = [-1.0, 1.0, 1.0]  # x of a position, direction or force
+        signs: dict[str, list[float]] = {
+            "ft_wrench": [*vector, 1.0, -1.0, -1.0],
+            "tool_tip": vector,
+            "last_move": [*vector, 1.0, 1.0, 1.0, 1.0, 1.0],
+            "contacts": [*vector, *vector, 1.0, 1.0] * self.contact_history,
+            "explored": [-1.0, 1.0, 1.0, -1.0, 1.0, 1.0],
+            "progress": [1.0, 1.0],
+        }
+        perm: list[int] = []
+        sign: list[float] = []
+        start = 0
+        for name, size in self.observation_structure.items():
+            if size == 0:
+                continue
+            index = list(range(start, start + size))
+            if name == "explored":  # lowest x <-> highest x
+                index[0], index[3] = index[3], index[0]
+            perm += index
+            sign += signs[name]
+            start += size
+        n_directions, n_distances = (int(n) for n in self.action_space.nvec)  # type: ignore[attr-defined]
+        logit_perm = list(range(n_directions + n_distances))
+        right, left = DIRECTION_NAMES.index("right"), DIRECTION_NAMES.index("left")
+        logit_perm[right], logit_perm[left] = left, right
+        return {"obs_perm": perm, "obs_sign": sign, "logit_perm": logit_perm}
+
     def _inner_reset(
         self, seed: int | None, options: Mapping[str, Any] | None
     ) -> tuple[FloatArray, dict[str, Any]]:

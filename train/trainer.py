@@ -656,13 +656,21 @@ def _algo_class(algo: str) -> Any:
 def _build_model(config: TrainConfig, plan: _Plan, train_env: Any) -> Any:
     algo_cls = _algo_class(config.algo)
     if plan.resume is None:
+        policy: Any = plan.entry.get("policy", "MlpPolicy")
+        algo_kwargs = dict(plan.algo_kwargs)
+        if policy == "mirror":  # train/mirror.py: the env's mirror spec, symmetric statistics
+            if config.algo != "ppo":
+                raise ValueError(f"policy: mirror is a PPO policy, not one for {config.algo}")
+            from train.mirror import install
+
+            policy, algo_kwargs["policy_kwargs"] = install(train_env, algo_kwargs.get("policy_kwargs"))
         model = algo_cls(
-            plan.entry.get("policy", "MlpPolicy"),
+            policy,
             train_env,
             seed=config.seed,
             device=config.device,
             verbose=config.verbose,
-            **plan.algo_kwargs,
+            **algo_kwargs,
         )
         if plan.init is not None:  # its policy weights into the fresh algorithm (train/finetune.py)
             _finetune().load_init_weights(model, plan.init, config.env_id)
