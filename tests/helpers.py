@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+from typing import Any
+
 import mujoco
 import numpy as np
 
@@ -35,3 +38,28 @@ def push_door_at(physics: HexdoorPhysics, point_world: np.ndarray, force_world: 
     d = physics.data
     d.xfrc_applied[physics.door_id, :3] = force_world
     d.xfrc_applied[physics.door_id, 3:] = np.cross(point_world - d.xipos[physics.door_id], force_world)
+
+
+def tiny_guarded_training(
+    log_folder: Path, *, hyperparams: dict[str, Any] | None = None, env_kwargs: dict[str, Any] | None = None
+) -> Any:
+    """A 16-move PPO run on the guarded handle search (1 env, 4-move episodes, 3 s horizon)."""
+    from hexdoor_env.guarded_envs import GUARDED_LOCATE_HANDLE_ID
+    from train.trainer import TrainConfig, train
+
+    return train(
+        TrainConfig(
+            algo="ppo",
+            env_id=GUARDED_LOCATE_HANDLE_ID,
+            timesteps=16,
+            n_envs=1,
+            log_folder=log_folder,
+            eval_freq=0,
+            eval_episodes=1,
+            save_freq=0,
+            hyperparams={"n_steps": 16, "batch_size": 16, "n_epochs": 1, **(hyperparams or {})},
+            env_kwargs={"horizon_steps": 150, **(env_kwargs or {})},
+            max_episode_steps=4,
+            progress=False,
+        )
+    )

@@ -298,24 +298,9 @@ def test_training_with_the_staged_curriculum_sets_the_start_stages(tmp_path) -> 
 
     import yaml
 
-    from train.trainer import TrainConfig, train
+    from tests.helpers import tiny_guarded_training
 
-    result = train(
-        TrainConfig(
-            algo="ppo",
-            env_id=GUARDED_LOCATE_HANDLE_ID,
-            timesteps=16,
-            n_envs=1,
-            log_folder=tmp_path,
-            eval_freq=0,
-            eval_episodes=1,
-            save_freq=0,
-            hyperparams={"n_steps": 16, "batch_size": 16, "n_epochs": 1},
-            env_kwargs={"horizon_steps": 150},
-            max_episode_steps=4,
-            progress=False,
-        )
-    )
+    result = tiny_guarded_training(tmp_path)
     config = yaml.safe_load((result.run_dir / "config.yml").read_text())
     assert config["curriculum"]["staged"] == 1.0 and config["curriculum"]["advance_at"] == 0.8
     with (result.run_dir / "progress.csv").open() as f:

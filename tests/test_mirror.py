@@ -114,24 +114,9 @@ def test_training_with_the_mirror_policy_saves_a_model_that_loads(tmp_path) -> N
 
     from stable_baselines3 import PPO
 
-    from train.trainer import TrainConfig, train
+    from tests.helpers import tiny_guarded_training
 
-    result = train(
-        TrainConfig(
-            algo="ppo",
-            env_id=GUARDED_LOCATE_HANDLE_ID,
-            timesteps=16,
-            n_envs=1,
-            log_folder=tmp_path,
-            eval_freq=0,
-            eval_episodes=1,
-            save_freq=0,
-            hyperparams={"n_steps": 16, "batch_size": 16, "n_epochs": 1, "policy": "mirror"},
-            env_kwargs={**ENV_KWARGS, "horizon_steps": 150},
-            max_episode_steps=4,
-            progress=False,
-        )
-    )
+    result = tiny_guarded_training(tmp_path, hyperparams={"policy": "mirror"}, env_kwargs=ENV_KWARGS)
     model = PPO.load(str(result.model_path), device="cpu")
     assert isinstance(model.policy, MirrorSymmetricPolicy)
     with (result.model_path.parent / "vecnormalize.pkl").open("rb") as f:
@@ -141,17 +126,6 @@ def test_training_with_the_mirror_policy_saves_a_model_that_loads(tmp_path) -> N
     mean = stats.obs_rms.mean
     np.testing.assert_allclose(mirror_obs(mean, spec), mean, atol=1e-9)  # symmetric statistics
     with pytest.raises(ValueError, match="base_observation=False"):
-        train(
-            TrainConfig(
-                algo="ppo",
-                env_id=GUARDED_LOCATE_HANDLE_ID,
-                timesteps=16,
-                n_envs=1,
-                log_folder=tmp_path,
-                eval_freq=0,
-                save_freq=0,
-                hyperparams={"n_steps": 16, "batch_size": 16, "policy": "mirror"},
-                env_kwargs={"horizon_steps": 150, "base_observation": True},
-                progress=False,
-            )
+        tiny_guarded_training(
+            tmp_path, hyperparams={"policy": "mirror"}, env_kwargs={"base_observation": True}
         )
