@@ -213,11 +213,18 @@ class ExpertParams:
     )  # s of simulated time per phase
 
     def __post_init__(self) -> None:
+        def require(ok: bool, name: str, rule: str) -> None:
+            if not ok:
+                raise ValueError(f"ExpertParams.{name}={getattr(self, name)!r} {rule}")
+
+        finite = np.isfinite
         # Past ~6 cm the handle-side edge would leave a typical leaf (handle backset 6-7 cm).
-        if not (np.isfinite(self.walk_inset) and 0.0 <= self.walk_inset <= WALK_INSET_MAX):
-            raise ValueError(
-                f"ExpertParams.walk_inset={self.walk_inset!r} m must be in [0, {WALK_INSET_MAX:g}] m"
-            )
+        inset = self.walk_inset
+        require(
+            finite(inset) and 0.0 <= inset <= WALK_INSET_MAX,
+            "walk_inset",
+            f"m must be in [0, {WALK_INSET_MAX:g}] m",
+        )
         for name, low in (
             ("settled_steps", 0),
             ("weak_pulse_steps", 1),
@@ -225,50 +232,49 @@ class ExpertParams:
             ("guard_steps", 1),
         ):
             value = getattr(self, name)
-            if not isinstance(value, int) or value < low:
-                raise ValueError(f"ExpertParams.{name}={value!r} must be an integer >= {low}")
-        if not (np.isfinite(self.strong_pulse_scale) and 0.0 < self.strong_pulse_scale <= 1.0):
-            raise ValueError(f"ExpertParams.strong_pulse_scale={self.strong_pulse_scale!r} must be in (0, 1]")
-        if not (np.isfinite(self.fast_slowdown_gain) and self.fast_slowdown_gain > 0.0):
-            raise ValueError(f"ExpertParams.fast_slowdown_gain={self.fast_slowdown_gain!r} 1/s must be > 0")
-        if not (np.isfinite(self.turn_min_angle) and 0.0 <= self.turn_min_angle < self.turn_max_angle):
-            raise ValueError(
-                f"ExpertParams.turn_min_angle={self.turn_min_angle!r} rad must be in "
-                f"[0, turn_max_angle={self.turn_max_angle!r}) rad"
-            )
-        if not (np.isfinite(self.guard_force) and self.guard_force > self.touch_force):
-            touch = self.touch_force
-            raise ValueError(
-                f"ExpertParams.guard_force={self.guard_force!r} N must be > touch_force={touch!r} N"
-            )
-        if not (np.isfinite(self.max_door_pitch_deg) and 0.0 < self.max_door_pitch_deg <= 90.0):
-            raise ValueError(
-                f"ExpertParams.max_door_pitch_deg={self.max_door_pitch_deg!r} deg must be in (0, 90] deg"
-            )
-        if not self.search_lifts or not all(np.isfinite(h) and abs(h) <= 0.06 for h in self.search_lifts):
-            lifts = self.search_lifts
-            raise ValueError(
-                f"ExpertParams.search_lifts={lifts!r} m must be one or more lifts in [-0.06, 0.06] m"
-            )
-        if not (np.isfinite(self.gap_exit_slide) and 0.0 <= self.gap_exit_slide <= self.search_step):
-            raise ValueError(
-                f"ExpertParams.gap_exit_slide={self.gap_exit_slide!r} m must be in "
-                f"[0, search_step={self.search_step!r}] m"
-            )
-        if not (np.isfinite(self.search_range_far) and 0.0 <= self.search_range_far <= 2.0):
-            raise ValueError(f"ExpertParams.search_range_far={self.search_range_far!r} m must be in [0, 2] m")
-        if not (np.isfinite(self.max_walk_lift) and 0.0 <= self.max_walk_lift <= 0.2):
-            raise ValueError(f"ExpertParams.max_walk_lift={self.max_walk_lift!r} m must be in [0, 0.2] m")
+            require(isinstance(value, int) and value >= low, name, f"must be an integer >= {low}")
+        scale = self.strong_pulse_scale
+        require(finite(scale) and 0.0 < scale <= 1.0, "strong_pulse_scale", "must be in (0, 1]")
+        gain = self.fast_slowdown_gain
+        require(finite(gain) and gain > 0.0, "fast_slowdown_gain", "1/s must be > 0")
+        turn_min, turn_max = self.turn_min_angle, self.turn_max_angle
+        require(
+            finite(turn_min) and 0.0 <= turn_min < turn_max,
+            "turn_min_angle",
+            f"rad must be in [0, turn_max_angle={turn_max!r}) rad",
+        )
+        guard, touch = self.guard_force, self.touch_force
+        require(finite(guard) and guard > touch, "guard_force", f"N must be > touch_force={touch!r} N")
+        pitch = self.max_door_pitch_deg
+        require(finite(pitch) and 0.0 < pitch <= 90.0, "max_door_pitch_deg", "deg must be in (0, 90] deg")
+        lifts = self.search_lifts
+        require(
+            bool(lifts) and all(finite(h) and abs(h) <= 0.06 for h in lifts),
+            "search_lifts",
+            "m must be one or more lifts in [-0.06, 0.06] m",
+        )
+        slide, step = self.gap_exit_slide, self.search_step
+        require(
+            finite(slide) and 0.0 <= slide <= step,
+            "gap_exit_slide",
+            f"m must be in [0, search_step={step!r}] m",
+        )
+        far = self.search_range_far
+        require(finite(far) and 0.0 <= far <= 2.0, "search_range_far", "m must be in [0, 2] m")
+        lift = self.max_walk_lift
+        require(finite(lift) and 0.0 <= lift <= 0.2, "max_walk_lift", "m must be in [0, 0.2] m")
         band_low, band_high = self.handle_band
-        if not (np.isfinite(band_low) and np.isfinite(band_high) and 0.0 < band_low < band_high):
-            raise ValueError(
-                f"ExpertParams.handle_band={self.handle_band!r} m must be (low, high) with 0 < low < high"
-            )
+        require(
+            finite(band_low) and finite(band_high) and 0.0 < band_low < band_high,
+            "handle_band",
+            "m must be (low, high) with 0 < low < high",
+        )
+        stop = self.end_stop_force
         for name in ("turn_spring_force", "push_hold_force"):
             value = getattr(self, name)
-            if not (np.isfinite(value) and 0.0 <= value < self.end_stop_force):
-                stop = self.end_stop_force
-                raise ValueError(f"ExpertParams.{name}={value!r} N must be in [0, end_stop_force={stop!r}) N")
+            require(
+                finite(value) and 0.0 <= value < stop, name, f"N must be in [0, end_stop_force={stop!r}) N"
+            )
 
 
 def _check_speeds(params: ExpertParams, max_speed: float) -> None:

@@ -520,6 +520,53 @@ def _install(data_dir: Path, root: Path, dataset_id: str, overwrite: bool) -> Pa
     return final
 
 
+def _checked_request(
+    env_id: str,
+    suite: str,
+    episodes: int,
+    workers: int,
+    dataset_id: str | None,
+    policy: str,
+    policy_factory: Callable[[], Any] | None,
+    max_steps: int | None,
+    out: str | os.PathLike[str] | None,
+    overwrite: bool,
+) -> tuple[str, int | None, Path]:
+    """:func:`record_demos`'s arguments checked: the dataset id, the horizon and the datasets root (made).
+
+    Raises:
+        ValueError, FileExistsError: as :func:`record_demos`.
+    """
+    from eval.harness import resolve_policy
+    from hexdoor_env.scenario import SUITES
+
+    _minari()
+    from minari.dataset.minari_dataset import parse_dataset_id
+    from minari.storage import get_dataset_path
+
+    if episodes < 1 or workers < 1:
+        raise ValueError(f"need episodes >= 1 and workers >= 1 (got {episodes}, {workers})")
+    if suite not in SUITES:
+        raise ValueError(f"unknown suite {suite!r}; known: {sorted(SUITES)}")
+    if env_id not in gym.registry:
+        raise ValueError(f"unknown env id {env_id!r}")
+    dataset_id = dataset_id or default_dataset_id(env_id)
+    parse_dataset_id(dataset_id)  # a malformed id fails here
+    if policy_factory is None:
+        resolve_policy(policy)
+    elif workers > 1:
+        raise ValueError("policy_factory needs workers=1 (a factory does not travel to worker processes)")
+    if max_steps is None:
+        max_steps = gym.spec(env_id).max_episode_steps
+    root = (get_dataset_path() if out is None else Path(out)).resolve()
+    root.mkdir(parents=True, exist_ok=True)
+    if (root / dataset_id / "data").exists() and not overwrite:
+        raise FileExistsError(
+            f"dataset {dataset_id} already exists at {root / dataset_id} (overwrite it with --overwrite)"
+        )
+    return dataset_id, max_steps, root
+
+
 def record_demos(
     env_id: str,
     suite: str = "paper",
@@ -570,40 +617,15 @@ def record_demos(
     """
     from tqdm import tqdm
 
-    from eval.harness import atomic_write_json, resolve_policy, to_jsonable
+    from eval.harness import atomic_write_json, to_jsonable
     from hexdoor_env import fastpath
-    from hexdoor_env.scenario import SUITES
     from hexdoor_env.versions import package_versions
 
     minari = _minari()
-    from minari.dataset.minari_dataset import parse_dataset_id
-    from minari.storage import get_dataset_path
-
-    if episodes < 1 or workers < 1:
-        raise ValueError(f"need episodes >= 1 and workers >= 1 (got {episodes}, {workers})")
-    if suite not in SUITES:
-        raise ValueError(f"unknown suite {suite!r}; known: {sorted(SUITES)}")
-    if env_id not in gym.registry:
-        raise ValueError(f"unknown env id {env_id!r}")
-    dataset_id = dataset_id or default_dataset_id(env_id)
-    parse_dataset_id(dataset_id)  # a malformed id fails here
-    if policy_factory is None:
-        resolve_policy(policy)
-    elif workers > 1:
-        raise ValueError("policy_factory needs workers=1 (a factory does not travel to worker processes)")
-    if max_steps is None:
-        max_steps = gym.spec(env_id).max_episode_steps
-    if out is None:
-        root = get_dataset_path().resolve()
-    else:
-        root = Path(out).resolve()
-    root.mkdir(parents=True, exist_ok=True)
+    dataset_id, max_steps, root = _checked_request(
+        env_id, suite, episodes, workers, dataset_id, policy, policy_factory, max_steps, out, overwrite
+    )
     final = root / dataset_id
-    if (final / "data").exists() and not overwrite:
-        raise FileExistsError(
-            f"dataset {dataset_id} already exists at {final} (overwrite it with --overwrite)"
-        )
-
     seeds = [seed + i for i in range(episodes)]
     work_root = root / f".hexdoor-demos-{os.getpid()}-{secrets.token_hex(4)}"  # hidden: Minari skips it
     jobs = [
