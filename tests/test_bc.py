@@ -242,7 +242,8 @@ def test_dagger_labels_the_clone_s_roll_outs_with_the_shadow_expert_and_refits(b
     assert result.samples == 180 and len(list(csv.DictReader((run / "bc_loss.csv").open()))) == 2
     for name in ("best_model.zip", "iter_1/best_model.zip", "vecnormalize.pkl", "config.yml", "command.txt"):
         assert (run / name).is_file(), name
-    assert yaml.safe_load((run / "config.yml").read_text())["env_id"] == ENV_ID
+    recorded = yaml.safe_load((run / "config.yml").read_text())
+    assert recorded["env_id"] == ENV_ID and recorded["dagger"]["labeller"] == "expert"
     PPO.load(str(run / "best_model.zip"), device="cpu")
     with pytest.raises(ValueError, match="trained on 'HexDoorLocateHandle-v0', not 'HexDoorLocateDoor-v0'"):
         run_dagger(DaggerConfig(env_id="HexDoorLocateDoor-v0", init=bc_run.run_dir, log_folder=tmp_path))

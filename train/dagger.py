@@ -53,6 +53,7 @@ __all__ = ["DaggerConfig", "DaggerResult", "add_dagger_arguments", "label_episod
 
 DAGGER_FILE = "dagger.csv"
 _RECORDED = (
+    "labeller",
     "iterations",
     "episodes",
     "beta",
@@ -75,7 +76,10 @@ class DaggerConfig:
     init: Path  # the clone: a BC run folder (or any run with best_model.zip and vecnormalize.pkl)
     iterations: int = 4
     episodes: int = 8
-    beta: float = 0.0  # first iteration's share of steps the expert's action drives
+    beta: float = 0.0  # first iteration's share of steps the labeller's action drives
+    labeller: str = (
+        "expert"  # a policy spec (eval.loading.load_policy) with warm_start where the env needs it
+    )
     suite: str = "paper"
     seed: int = 9000
     epochs: int = 10
@@ -104,7 +108,8 @@ def label_episode(job: dict[str, Any]) -> dict[str, Any]:
     """Roll the model out for one episode with the expert as a shadow labeller (a worker's job).
 
     ``job``: ``model`` (path of the zip), ``env_id``, ``env_kwargs``, ``suite``, ``seed``,
-    ``beta`` and ``max_steps`` (None: the registered horizon).  Returns ``obs`` (each step's
+    ``beta``, ``max_steps`` (None: the registered horizon) and ``labeller`` (a policy spec;
+    default the expert).  Returns ``obs`` (each step's
     observation, not the last), ``labels`` (the expert's action there), ``success``,
     ``termination`` and ``steps``.
     """
@@ -121,7 +126,7 @@ def label_episode(job: dict[str, Any]) -> dict[str, Any]:
     env = gym.make(job["env_id"], scenario_distribution=SUITES[job["suite"]], **kwargs)
     try:
         learner = load_policy(str(job["model"]))
-        expert = load_policy("expert")
+        expert = load_policy(str(job.get("labeller", "expert")))
         learner.reset()
         expert.reset()
         obs, info = env.reset(seed=int(job["seed"]))
@@ -208,6 +213,12 @@ def run_dagger(config: DaggerConfig) -> DaggerResult:
     if clone_config.get("bc_target", "ppo") != "ppo":
         raise ValueError("DAgger continues a PPO-target clone (--bc-target ppo)")
     env_kwargs = {**(clone_config.get("env_kwargs") or {}), **config.extra_env_kwargs}
+    import torch
+
+    # One thread: on a machine whose cores also run roll-outs or training, torch's thread pool
+    # waits on descheduled threads (measured beside a PPO run on 2 cores: 116 s an epoch of 107k
+    # samples with the default, 2.5-3 s with one thread).
+    torch.set_num_threads(1)
     model = PPO.load(model_zip, device="cpu")
     import pickle
 
@@ -249,6 +260,7 @@ def run_dagger(config: DaggerConfig) -> DaggerResult:
                     "seed": config.seed + (it - 1) * config.episodes + j,
                     "beta": beta,
                     "max_steps": config.max_steps,
+                    "labeller": config.labeller,
                 }
                 for j in range(config.episodes)
             ]
@@ -306,6 +318,11 @@ def add_dagger_arguments(p: argparse.ArgumentParser) -> None:
         default=0.0,
         help="first round's share of steps the expert drives, halved each round (default: 0)",
     )
+    g.add_argument(
+        "--labeller",
+        default="expert",
+        help="the policy that labels the roll-outs, a spec as for hexdoor eval (default: expert)",
+    )
     g.add_argument("--suite", default="paper", help="scenario suite of the roll-outs (default: paper)")
     g.add_argument("--workers", type=int, default=2, help="roll-out processes (default: 2)")
     g.add_argument(
@@ -326,6 +343,7 @@ def run_cli(args: argparse.Namespace, argv: Sequence[str]) -> int:
                 iterations=args.iterations,
                 episodes=args.episodes,
                 beta=args.beta,
+                labeller=args.labeller,
                 suite=args.suite,
                 seed=args.seed,
                 epochs=args.epochs,
