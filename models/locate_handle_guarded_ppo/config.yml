@@ -1,9 +1,9 @@
 algo: ppo
 env_id: HexDoorLocateHandleGuarded-v0
 seed: 1
-n_timesteps: 10240
+n_timesteps: 9216
 n_envs: 2
-policy: MlpPolicy
+policy: mirror
 normalize:
   norm_obs: true
   norm_reward: true
@@ -23,8 +23,11 @@ env_kwargs:
   base_observation: false
   contact_history: 2
   search_box: null
-  easy_reversal: 0.0
+  easy_reversal: 0.5
   w_goal: 0.0
+  stage_handle_distance:
+  - 0.2
+  - 1.5
 max_episode_steps: 12
 frame_stack: 1
 curriculum:
@@ -34,6 +37,7 @@ curriculum:
   window: 20.0
   staged: 1.0
   focus: 0.6
+  level: 0.0
 residual: null
 resumed_from: null
 init: null
@@ -54,4 +58,4 @@ versions:
   gymnasium: 1.4.0
   stable_baselines3: 2.9.2
   torch: 2.13.0+cpu
-kept_checkpoint: final/model.zip of the run (10,240 moves, 4,004 s on 2 workers)
+kept_checkpoint: checkpoints/rl_model_6144_steps.zip of the run (6,144 moves, 3,439 s on 2 workers; the run went on to 9,216 moves in 5,257 s)
