@@ -34,13 +34,15 @@ from gymnasium import spaces
 from gymnasium.utils import EzPickle
 from numpy.typing import NDArray
 
-from hexdoor_env.door_env import OBSERVATION_SIZE, OBSERVATION_SLICES, observed_rotation
+from hexdoor_env.door_env import OBSERVATION_SIZE, OBSERVATION_SLICES
+from hexdoor_env.ft_sensor import tare_statistics
 from hexdoor_env.geometry import DEFAULT_GEOMETRY, RobotGeometry
 from hexdoor_env.phase_envs import (
     LOCATE_DOOR_STEPS,
     LOCATE_HANDLE_STEPS,
     HexDoorLocateDoorEnv,
     HexDoorLocateHandleEnv,
+    observed_tool_tip,
 )
 
 __all__ = [
@@ -64,7 +66,6 @@ CONTACT_SLOT = 8
 #: (measured over the expert's handle searches on three seeds); the expert's own 3.5 N threshold
 #: needs its feet-settled and two-step rules to ignore those, a memory of the stream does not.
 EVENT_FORCE = 10.0
-_STEP_SECONDS = 0.02  # s per 50 Hz step (the envs' frame_skip of 20 control ticks of 1 ms)
 
 
 def memory_structure(contact_history: int) -> dict[str, int]:
@@ -87,6 +88,7 @@ class ContactMemory:
         touch_force: N, the least event threshold (``EVENT_FORCE``).
         tare_steps: observations averaged into the wrench's bias.
         geometry: the robot's dimensions (the tool tip in the RCS).
+        step_dt: s per observation (the env's ``frame_skip`` control periods).
 
     Observation parts (:func:`memory_structure`): ``ft_tared`` (6: the wrench less its bias),
     ``tool_tip`` (3, odometry, m), ``in_contact`` (1: 1 during an event), ``contacts`` (8 K,
@@ -102,6 +104,7 @@ class ContactMemory:
         touch_force: float = EVENT_FORCE,
         tare_steps: int = 10,
         geometry: RobotGeometry = DEFAULT_GEOMETRY,
+        step_dt: float = 0.02,
     ) -> None:
         if int(contact_history) < 1:
             raise ValueError(f"contact_history={contact_history!r} must be >= 1")
@@ -113,6 +116,7 @@ class ContactMemory:
         self.touch_force = float(touch_force)
         self.tare_steps = int(tare_steps)
         self.geometry = geometry
+        self.step_dt = float(step_dt)
         self.structure = memory_structure(self.contact_history)
         self.size = sum(self.structure.values())
         self.reset()
@@ -134,8 +138,7 @@ class ContactMemory:
     def update(self, obs: FloatArray) -> None:
         """Take in the next observation (the reset's, then every step's)."""
         wrench = np.asarray(obs[OBSERVATION_SLICES["ft_wrench"]], dtype=np.float64)
-        position = np.asarray(obs[OBSERVATION_SLICES["body_position"]], dtype=np.float64)
-        tip = position + observed_rotation(obs) @ self.geometry.tool_tip_rcs
+        tip = observed_tool_tip(obs, self.geometry)
         if self.steps > 0:
             self.since_event_m += float(np.linalg.norm(tip - self.tip))
         self.tip = tip
@@ -163,9 +166,7 @@ class ContactMemory:
     def _tare(self, wrench: FloatArray) -> None:
         self._readings.append(wrench.copy())
         if len(self._readings) == self.tare_steps:
-            arr = np.array(self._readings)
-            self.bias = arr.mean(axis=0)
-            noise = float(arr[:, :3].std(axis=0, ddof=1).max())
+            self.bias, noise = tare_statistics(self._readings)
             self.threshold = max(self.touch_force, 5.0 * noise)
 
     def features(self, obs: FloatArray) -> FloatArray:
@@ -177,8 +178,8 @@ class ContactMemory:
             magnitude = float(np.linalg.norm(force))
             unit = force / magnitude if magnitude > 0.0 else np.zeros(3)
             slots[k] = [*(tip - self.tip), *unit, magnitude / threshold, 1.0]
-        seconds = self.steps * _STEP_SECONDS
-        since_event_s = (self.steps - self.event_step) * _STEP_SECONDS
+        seconds = self.steps * self.step_dt
+        since_event_s = (self.steps - self.event_step) * self.step_dt
         out = np.concatenate(
             [
                 wrench - self.bias,
@@ -204,6 +205,8 @@ class _WithContactMemory:
     observation_space: Any
     observation_structure: dict[str, int]
     geometry: RobotGeometry
+    frame_skip: int
+    controller: Any
 
     def __init__(
         self, *, contact_history: int = 4, memory_touch_force: float = EVENT_FORCE, **kwargs: Any
@@ -215,7 +218,12 @@ class _WithContactMemory:
             memory_touch_force=memory_touch_force,
             **kwargs,
         )
-        self.memory = ContactMemory(contact_history, touch_force=memory_touch_force, geometry=self.geometry)
+        self.memory = ContactMemory(
+            contact_history,
+            touch_force=memory_touch_force,
+            geometry=self.geometry,
+            step_dt=self.frame_skip * self.controller.dt,
+        )
         self.observation_structure = {**self.observation_structure, **self.memory.structure}
         size = OBSERVATION_SIZE + self.memory.size
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(size,), dtype=np.float64)

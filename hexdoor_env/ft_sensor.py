@@ -33,6 +33,16 @@ GRAVITY = 9.81  # m/s^2
 GRAVITY_GCS: FloatArray = np.array([0.0, -GRAVITY, 0.0])
 
 
+def tare_statistics(readings: list[FloatArray]) -> tuple[FloatArray, float]:
+    """Bias and noise of wrench readings taken in free air (a tare).
+
+    The bias is the readings' mean (6); the noise is the largest per-axis sample standard
+    deviation of the force (N), from which a touch threshold is set (a few sigma).
+    """
+    arr = np.array(readings)
+    return arr.mean(axis=0), float(arr[:, :3].std(axis=0, ddof=1).max())
+
+
 def contact_wrench(
     raw_force: FloatArray,
     raw_torque: FloatArray,

@@ -415,8 +415,8 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
 
         ``locate_handle`` only.  A stage other than ``own`` puts the handle
         ``stage_handle_distance`` away (the constructor's, default ``EASY_HANDLE_DISTANCE``:
-        0.2-0.6 m; the task's own range, 0.2-1.5 m, teaches the long searches from the first
-        stages on) and runs that stage's moves before the first decision
+        0.2-0.6 m; run 17 of ``docs/learning.md`` used the task's own range, 0.2-1.5 m) and
+        runs that stage's moves before the first decision
         (``START_STAGES``); each stage is one decision farther from the goal than the one before,
         so that a reverse curriculum (``train/curriculum.py``, ``staged``) can add one decision at a
         time.  The moves are in the observation's move and contact history and in the episode's

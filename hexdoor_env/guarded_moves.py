@@ -29,6 +29,7 @@ from numpy.typing import NDArray
 
 from hexdoor_env.door_env import OBSERVATION_SLICES, observed_rotation
 from hexdoor_env.frames import rotation_vector
+from hexdoor_env.ft_sensor import tare_statistics
 from hexdoor_env.geometry import RobotGeometry
 
 __all__ = [
@@ -199,9 +200,7 @@ class GuardedMoveController:
             while len(readings) < count:
                 readings.append(self.obs[OBSERVATION_SLICES["ft_wrench"]].copy())
                 yield np.zeros(6)  # still, as the expert's tare
-            arr = np.array(readings)
-            self.bias = arr.mean(axis=0)
-            noise = float(arr[:, :3].std(axis=0, ddof=1).max())
+            self.bias, noise = tare_statistics(readings)
             if 5.0 * noise <= touch_force:
                 break
         self.threshold = max(touch_force, 5.0 * noise, floor)

@@ -41,6 +41,7 @@ from numpy.typing import NDArray
 from hexdoor_env.body_control import MassDamperParams, rotation_vectors_to_matrices
 from hexdoor_env.door_env import OBSERVATION_SIZE, OBSERVATION_SLICES, observed_rotation
 from hexdoor_env.frames import rot_x, rot_y, rotation_vector
+from hexdoor_env.ft_sensor import tare_statistics
 from hexdoor_env.geometry import DEFAULT_GEOMETRY, RobotGeometry
 
 FloatArray = NDArray[np.float64]
@@ -661,9 +662,7 @@ class ExpertPolicy:
             """Bias and threshold from the readings so far; True if the noise sets the threshold."""
             if len(readings) < 2:
                 return False
-            arr = np.array(readings)
-            self._ft_bias = arr.mean(axis=0)
-            noise = float(arr[:, :3].std(axis=0, ddof=1).max())
+            self._ft_bias, noise = tare_statistics(readings)
             self.touch_threshold = max(p.touch_force, p.noise_sigmas * noise)
             return p.noise_sigmas * noise > p.touch_force
 

@@ -37,11 +37,11 @@ from __future__ import annotations
 import argparse
 import csv
 import multiprocessing
+import pickle
 import shlex
 import sys
 import time
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -153,18 +153,15 @@ def label_episode(job: dict[str, Any]) -> dict[str, Any]:
         env.close()
 
 
-def _label_worker_init() -> None:
-    import torch
-
-    torch.set_num_threads(1)
-
-
 def _roll_outs(jobs: list[dict[str, Any]], workers: int) -> list[dict[str, Any]]:
+    """The jobs' results in job order: in this process, or in ``spawn`` workers as hexdoor eval's."""
     if workers <= 1:
         return [label_episode(job) for job in jobs]
+    from eval.harness import _worker_init  # learned policies run single-threaded torch there
+
     ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_label_worker_init) as pool:
-        return list(pool.map(label_episode, jobs))
+    with ctx.Pool(processes=workers, initializer=_worker_init) as pool:
+        return pool.map(label_episode, jobs, chunksize=1)
 
 
 def _clone_data(run_dir: Path) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
@@ -220,8 +217,6 @@ def run_dagger(config: DaggerConfig) -> DaggerResult:
     # samples with the default, 2.5-3 s with one thread).
     torch.set_num_threads(1)
     model = PPO.load(model_zip, device="cpu")
-    import pickle
-
     with norm_pkl.open("rb") as f:
         norm: VecNormalize = pickle.load(f)
     run_dir = next_run_dir(config.log_folder, "dagger", config.env_id)

@@ -31,7 +31,14 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.running_mean_std import RunningMeanStd
 from stable_baselines3.common.type_aliases import PyTorchObs
 
-__all__ = ["MIRROR_POLICY", "MirrorSymmetricPolicy", "MirroredRunningMeanStd", "check_spec", "mirror_obs"]
+__all__ = [
+    "MIRROR_POLICY",
+    "MirrorSymmetricPolicy",
+    "MirroredRunningMeanStd",
+    "check_spec",
+    "install",
+    "mirror_obs",
+]
 
 #: The yml's ``policy:`` value that selects :class:`MirrorSymmetricPolicy`.
 MIRROR_POLICY = "mirror"

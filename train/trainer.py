@@ -658,11 +658,11 @@ def _build_model(config: TrainConfig, plan: _Plan, train_env: Any) -> Any:
     if plan.resume is None:
         policy: Any = plan.entry.get("policy", "MlpPolicy")
         algo_kwargs = dict(plan.algo_kwargs)
-        if policy == "mirror":  # train/mirror.py: the env's mirror spec, symmetric statistics
+        from train.mirror import MIRROR_POLICY, install
+
+        if policy == MIRROR_POLICY:  # train/mirror.py: the env's mirror spec, symmetric statistics
             if config.algo != "ppo":
                 raise ValueError(f"policy: mirror is a PPO policy, not one for {config.algo}")
-            from train.mirror import install
-
             policy, algo_kwargs["policy_kwargs"] = install(train_env, algo_kwargs.get("policy_kwargs"))
         model = algo_cls(
             policy,
