@@ -103,6 +103,10 @@ SEARCH_BOXES: dict[str, tuple[float, float, float, float, float, float]] = {
 
 #: m, the sweep away from the handle of a reversal start (``easy_reversal``), one drawn per episode.
 _REVERSAL_DISTANCES = (0.4, 0.8, 1.6)
+#: m, the first sweep of a spiral start (``easy_spiral``), drawn among those that stop short of
+#: the handle by ``_SPIRAL_MARGIN``; the second sweep goes twice as far the other way.
+_SPIRAL_DISTANCES = (0.4, 0.8)
+_SPIRAL_MARGIN = 0.1
 #: m, handle distance from the tool of an easy start (:meth:`GuardedMoveEnv.set_easy_start_prob`).
 EASY_HANDLE_DISTANCE = (0.2, 0.6)
 #: The start stages of a training curriculum (:meth:`GuardedMoveEnv.set_start_stage_probs`),
@@ -210,6 +214,7 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
     | max_distance | 1.6 | m, longest move of the continuous action |
     | search_box | ``SEARCH_BOXES[task]`` | m, (x_lo, x_hi, y_lo, y_hi, z_lo, z_hi) about the start |
     | easy_reversal | 0.0 | share of easy starts that also sweep away from the handle (training) |
+    | easy_spiral | 0.0 | share of easy starts that sweep d one way, 2d back, short of the handle (training) |
     | stage_handle_distance | (0.2, 0.6) | m, handle distance of the start stages but ``own`` (training) |
     | w_time | 0.1 | reward per simulated second (a cost) |
     | horizon_steps | inner's | 50 Hz steps of simulated time before truncation (12000 / 4000) |
@@ -236,6 +241,8 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
     _start_stage: str = "own"
     _easy_reversal: bool = False
     _reversal_distance: float = 0.4
+    _easy_spiral: bool = False
+    _spiral_draw: float = 0.0
     _reset_info: Mapping[str, Any] = {}
 
     def __init__(
@@ -253,6 +260,7 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
         base_observation: bool = True,
         search_box: tuple[float, float, float, float, float, float] | str | None = "default",
         easy_reversal: float = 0.0,
+        easy_spiral: float = 0.0,
         stage_handle_distance: tuple[float, float] = EASY_HANDLE_DISTANCE,
         render_mode: str | None = None,
         **inner_kwargs: Any,
@@ -271,6 +279,7 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
             base_observation=base_observation,
             search_box=search_box,
             easy_reversal=easy_reversal,
+            easy_spiral=easy_spiral,
             stage_handle_distance=stage_handle_distance,
             render_mode=render_mode,
             **inner_kwargs,
@@ -298,6 +307,10 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
         if not (math.isfinite(easy_reversal) and 0.0 <= easy_reversal <= 1.0):
             raise ValueError(f"easy_reversal={easy_reversal!r} must be in [0, 1]")
         self.easy_reversal = float(easy_reversal)
+        if not (math.isfinite(easy_spiral) and 0.0 <= easy_spiral <= 1.0 - self.easy_reversal):
+            top = 1.0 - self.easy_reversal
+            raise ValueError(f"easy_spiral={easy_spiral!r} must be in [0, 1 - easy_reversal] = [0, {top:g}]")
+        self.easy_spiral = float(easy_spiral)
         self.stage_handle_distance = _checked_distance_range(stage_handle_distance)
         horizon = default_horizon if horizon_steps is None else int(horizon_steps)
         if horizon < 1:
@@ -532,8 +545,11 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
         cumulative = np.cumsum(self.start_stage_probs)
         stage = min(int(np.searchsorted(cumulative, draw, side="right")), len(START_STAGES) - 1)
         self._start_stage = START_STAGES[stage] if self.task == "locate_handle" else "own"
-        self._easy_reversal = self._start_stage == "in_gap" and reversal < self.easy_reversal
+        in_gap = self._start_stage == "in_gap"
+        self._easy_reversal = in_gap and reversal < self.easy_reversal
         self._reversal_distance = _REVERSAL_DISTANCES[min(int(ladder * 3), 2)]
+        self._easy_spiral = in_gap and self.easy_reversal <= reversal < self.easy_reversal + self.easy_spiral
+        self._spiral_draw = ladder
         if not self._easy_start:
             return self.inner.reset(seed=seed, options=options)
         inner = self.inner
@@ -563,6 +579,7 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
             moves.append(GuardedMove(DIRECTIONS[toward].copy(), DISTANCES[-1], SPEEDS[1]))
         if self._easy_reversal:
             moves.append(GuardedMove(DIRECTIONS[1 - toward].copy(), self._reversal_distance, SPEEDS[1]))
+        moves += self._spiral_moves(toward)
         # The horizon counts from the first decision: the approach never uses it up.
         horizon, self.horizon_steps = self.horizon_steps, 2**62
         try:
@@ -572,6 +589,29 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
                 self._run(move)
         finally:
             self.horizon_steps = horizon
+
+    def _spiral_moves(self, toward: int) -> list[GuardedMove]:
+        """A spiral start's two sweeps: d one way, 2d the other, both short of the handle.
+
+        The first way is toward or away from the handle alike (``_spiral_draw`` below or above
+        one half), so that, as after the policy's own two sweeps, the handle lies beyond d on
+        either side of the start.  None where no d of ``_SPIRAL_DISTANCES`` stops short of
+        the handle; the episode is then not marked a spiral start (``info["easy_spiral"]``).
+        """
+        if not self._easy_spiral:
+            return []
+        distance = abs(float(self._reset_info.get("handle_offset", 0.0)))
+        fits = [d for d in _SPIRAL_DISTANCES if d <= distance - _SPIRAL_MARGIN]
+        if not fits:
+            self._easy_spiral = False
+            return []
+        draw = self._spiral_draw
+        first = toward if draw < 0.5 else 1 - toward
+        d = fits[min(int((2.0 * draw) % 1.0 * len(fits)), len(fits) - 1)]
+        return [
+            GuardedMove(DIRECTIONS[first].copy(), d, SPEEDS[1]),
+            GuardedMove(DIRECTIONS[1 - first].copy(), 2.0 * d, SPEEDS[1]),
+        ]
 
     # ------------------------------------------------------------------
     # The move
@@ -691,6 +731,7 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
             easy_start=bool(self._easy_start),
             start_stage=START_STAGES.index(self._start_stage),
             easy_reversal=bool(self._easy_reversal),
+            easy_spiral=bool(self._easy_spiral),
         )
         for name in self._reward_names:
             out.setdefault(name, 0.0)

@@ -264,6 +264,45 @@ def test_the_stages_can_place_the_handle_as_far_as_the_task_does() -> None:
             gym.make(GUARDED_LOCATE_HANDLE_ID, stage_handle_distance=bad)
 
 
+def test_spiral_starts_sweep_both_ways_short_of_the_handle() -> None:
+    # Two sweeps (d one way, 2d back) that stop short of a far handle: the handle lies beyond d
+    # on its side, the first way drawn toward or away from it; then sweeps find it.
+    env = gym.make(
+        GUARDED_LOCATE_HANDLE_ID, stage_handle_distance=[1.0, 1.2], easy_spiral=1.0, horizon_steps=4500
+    )
+    base = env.unwrapped
+    base.set_start_stage_probs([0.0, 1.0, 0.0, 0.0, 0.0])
+    ends = set()
+    for seed in range(4):
+        _, info = env.reset(seed=seed)
+        assert info["easy_spiral"] and not info["easy_reversal"]
+        assert info["contact_events"] == 1  # the door touch only: no sweep met the neck
+        offset = float(info["handle_offset"])
+        x = float((base.moves.position() - base._start_position)[0])
+        assert min(abs(abs(x) - d) for d in (0.4, 0.8)) < 0.02, x
+        # The tool's x and the handle's offset have opposite signs on the handle's side.
+        ends.add(bool(x * offset < 0.0))
+        toward = "right" if offset < 0.0 else "left"
+        outcomes = []
+        for direction, distance in ((toward, 1.6), (toward, 1.6), ("down", 0.2)):
+            _, _, terminated, truncated, info = env.step(_action(direction, distance))
+            outcomes.append(info["move_outcome"])
+            if terminated or truncated or (outcomes[-1] == "pulse" and direction != "down"):
+                break
+        assert "pulse" in outcomes, outcomes
+    assert ends == {True, False}  # both ends of the spiral occur
+    # A handle nearer than the shortest first sweep plus the margin gives a plain in-gap start.
+    near = gym.make(GUARDED_LOCATE_HANDLE_ID, stage_handle_distance=[0.2, 0.45], easy_spiral=1.0)
+    near.unwrapped.set_start_stage_probs([0.0, 1.0, 0.0, 0.0, 0.0])
+    _, info = near.reset(seed=0)
+    assert not info["easy_spiral"] and info["contact_events"] == 1
+    near.close()
+    env.close()
+    message = r"easy_spiral=0\.6 must be in \[0, 1 - easy_reversal\] = \[0, 0\.5\]"
+    with pytest.raises(ValueError, match=message):
+        gym.make(GUARDED_LOCATE_HANDLE_ID, easy_reversal=0.5, easy_spiral=0.6)
+
+
 def test_stage_probabilities_focus_on_the_level_and_keep_the_ones_before() -> None:
     from train.curriculum import stage_probs
 

@@ -306,7 +306,13 @@ def _demo_spec(env_id: str, max_steps: int | None, env_kwargs: Mapping[str, Any]
 
 
 def _description(
-    env_id: str, suite: str, policy: str, seeds: Sequence[int], max_steps: int | None, keys: Sequence[str]
+    env_id: str,
+    suite: str,
+    policy: str,
+    seeds: Sequence[int],
+    max_steps: int | None,
+    keys: Sequence[str],
+    noise: tuple[float, int] = (0.0, 25),
 ) -> str:
     codes = ", ".join(
         f"{code} = {name or 'none (running or truncated)'}" for name, code in TERMINATION_CODES.items()
@@ -322,6 +328,12 @@ def _description(
         f"termination: {codes}, -1 = other. expert_phase (row k + 1: the phase in which action k was "
         f"chosen; row 0: the start phase): {phases}, -1 = other. ref_min_score / ref_max_score: the "
         "lowest and highest return among these episodes (not a random policy's score)."
+        + (
+            f" DART: the env executed each recorded action plus Gaussian noise of std {noise[0]:g} "
+            f"on each wrench component, redrawn every {noise[1]} steps; the actions are the policy's own."
+            if noise[0] > 0.0
+            else ""
+        )
     )
 
 
@@ -389,6 +401,11 @@ def record_episode(job: Mapping[str, Any], policy_factory: Callable[[], Any] | N
             if job.get("max_steps") is not None:
                 kwargs["max_episode_steps"] = int(job["max_steps"])
             env = gym.make(job["env_id"], scenario_distribution=SUITES[job["suite"]], **kwargs)
+            if float(job.get("action_noise") or 0.0) > 0.0:
+                from train.action_noise import HeldActionNoise
+
+                # Inside the collector: it records the policy's action, the env runs it disturbed.
+                env = HeldActionNoise(env, float(job["action_noise"]), int(job.get("noise_hold", 25)))
             base = env.unwrapped
             policy = policy_factory() if policy_factory is not None else load_policy(job["policy_spec"])
             stop_action = _configure_stop(policy, base)
@@ -583,6 +600,8 @@ def record_demos(
     overwrite: bool = False,
     author: str = _AUTHOR,
     policy_factory: Callable[[], Any] | None = None,
+    action_noise: float = 0.0,
+    noise_hold: int = 25,
 ) -> dict[str, Any]:
     """Record ``episodes`` episodes (seeds ``seed, seed + 1, ...``) as one Minari dataset.
 
@@ -603,6 +622,11 @@ def record_demos(
         overwrite: replace an existing dataset of the same id (else ``FileExistsError``).
         author: the dataset's ``author``.
         policy_factory: build the policy with this (in-process runs only; tests).
+        action_noise: DART's disturbance (:mod:`train.action_noise`): the env executes the
+            policy's action plus N(0, ``action_noise``^2) on each wrench component, redrawn
+            every ``noise_hold`` steps, and the dataset records the policy's own action (0:
+            none).  In the metadata (``hexdoor.action_noise``) and the description.
+        noise_hold: steps each noise draw is held (>= 1).
 
     Returns:
         The content of ``report.json``: ``dataset_id``, ``datasets_root``, ``path``,
@@ -611,7 +635,8 @@ def record_demos(
         ``ref_max_score``, ``wall_time_s`` and ``records`` (one per seed, in seed order).
 
     Raises:
-        ValueError: bad counts, an unknown env, suite, policy or a malformed dataset id.
+        ValueError: bad counts, an unknown env, suite, policy or a malformed dataset id, or
+            a bad ``action_noise`` / ``noise_hold``.
         FileExistsError: the dataset exists and ``overwrite`` is false.
         RuntimeError: every episode crashed (no dataset; ``report.json`` is written all the same).
     """
@@ -621,7 +646,10 @@ def record_demos(
     from hexdoor_env import fastpath
     from hexdoor_env.versions import package_versions
 
+    from train.action_noise import check_noise
+
     minari = _minari()
+    check_noise(action_noise, noise_hold)
     dataset_id, max_steps, root = _checked_request(
         env_id, suite, episodes, workers, dataset_id, policy, policy_factory, max_steps, out, overwrite
     )
@@ -637,6 +665,8 @@ def record_demos(
             "max_steps": max_steps,
             "env_kwargs": dict(env_kwargs or {}),
             "tmp_root": str(work_root / f"seed-{s}"),
+            "action_noise": float(action_noise),
+            "noise_hold": int(noise_hold),
         }
         for s in seeds
     ]
@@ -677,6 +707,7 @@ def record_demos(
                 "crashed_seeds": [r["seed"] for r in crashed],
                 "max_episode_steps": max_steps,
                 "env_kwargs": _jsonable_kwargs(env_kwargs or {}),
+                "action_noise": {"std": float(action_noise), "hold_steps": int(noise_hold)},
                 "info_keys": None,
                 "termination_codes": {str(k or "none"): v for k, v in TERMINATION_CODES.items()},
                 "phase_codes": dict(PHASE_CODES),
@@ -721,7 +752,13 @@ def record_demos(
                     "author": {author},
                     "requirements": _requirements(),
                     "description": _description(
-                        env_id, suite, policy, hexdoor_meta["seeds"], max_steps, hexdoor_meta["info_keys"]
+                        env_id,
+                        suite,
+                        policy,
+                        hexdoor_meta["seeds"],
+                        max_steps,
+                        hexdoor_meta["info_keys"],
+                        (float(action_noise), int(noise_hold)),
                     ),
                     "ref_min_score": float(min(returns)),
                     "ref_max_score": float(max(returns)),
@@ -814,6 +851,17 @@ def build_parser() -> argparse.ArgumentParser:
         "--max-steps", type=int, default=None, help="horizon in 20 ms steps (default: as registered)"
     )
     p.add_argument("--env-kwargs", nargs="*", default=[], metavar="KEY=VALUE", help="gym.make keyword args")
+    p.add_argument(
+        "--action-noise",
+        type=float,
+        default=0.0,
+        metavar="STD",
+        help="DART: the env runs each action plus N(0, STD^2) per wrench component; the dataset "
+        "keeps the policy's own action (default: 0, none)",
+    )
+    p.add_argument(
+        "--noise-hold", type=int, default=25, metavar="STEPS", help="steps a noise draw is held (default: 25)"
+    )
     p.add_argument("--overwrite", action="store_true", help="replace an existing dataset of the same id")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
@@ -843,6 +891,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             env_kwargs=parse_assignments(args.env_kwargs),
             progress=not args.no_progress,
             overwrite=args.overwrite,
+            action_noise=args.action_noise,
+            noise_hold=args.noise_hold,
         )
     except (ValueError, ImportError, FileNotFoundError, FileExistsError) as exc:
         print(f"hexdoor demos: {exc}", file=sys.stderr)

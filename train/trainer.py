@@ -264,7 +264,8 @@ def make_env(
             env = ResidualExpertWrapper(env, **residual_kwargs)
         # The decision-level envs' curriculum marks easy starts; the monitor keeps them apart.
         guarded = hasattr(env.unwrapped, "set_easy_start_prob")
-        keys = ("is_success", "easy_start", "start_stage", "easy_reversal") if guarded else ("is_success",)
+        marks = ("easy_start", "start_stage", "easy_reversal", "easy_spiral")
+        keys = ("is_success", *marks) if guarded else ("is_success",)
         return Monitor(env, filename=monitor_file, info_keywords=keys)
 
     return thunk
