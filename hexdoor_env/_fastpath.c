@@ -689,7 +689,7 @@ fail:
  *
  * TripodGait.offset_list(pose) when velocity is None, else TripodGait._predicted_offsets(pose,
  * velocity, horizon): each foot's horizontal offset from nominal in the body frame, with the body
- * where ``velocity`` takes it in ``horizon`` seconds (gait.rotation_vector_rows for the turn).
+ * where ``velocity`` takes it in ``horizon`` seconds (body_control.rotation_vector_rows for the turn).
  */
 static PyObject *fp_foot_offsets(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
     (void)self;

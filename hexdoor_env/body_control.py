@@ -117,7 +117,12 @@ def rotation_vector_rows(
 ) -> tuple[float, float, float, float, float, float, float, float, float]:
     """:func:`rotation_vectors_to_matrices` of one vector, as a row-major 9-tuple of Python floats.
 
-    On a single 3x3 numpy's per-call overhead would be the whole cost.
+    On a single 3x3 numpy's per-call overhead would be the whole cost, so this is the one-vector
+    path of that function (and of the gait's prediction).  It is the same formula but not the same
+    bits as a row of a batch: it adds ``|v|^2`` as ``(x^2 + y^2) + z^2`` where ``np.einsum`` adds
+    ``(x^2 + z^2) + y^2``, which changes the last bit of about one angle in ten.  Episodes have
+    always used both orders (the batch for Eq. 7's rollout, this for the gait's predictions), and
+    ``_fastpath.c`` transcribes each where it is used, so unifying them would change episodes.
     """
     angle = math.sqrt(x * x + y * y + z * z)
     half = 0.5 * angle

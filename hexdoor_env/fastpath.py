@@ -1,15 +1,29 @@
-"""The optional C kernels of the 1 kHz control layer, and the switch between them and numpy.
+"""The optional C kernels of the 1 kHz control layer, and the switch between them and the reference.
 
-``hexdoor_env/_fastpath.c`` transcribes five pieces of the control layer operation for
-operation: :meth:`~hexdoor_env.body_control.MassDamper.rollout` (Eq. 7),
-:func:`~hexdoor_env.kinematics.inverse_kinematics_batch` (Eqs 2-3),
-:meth:`~hexdoor_env.kinematics.StanceEstimator.estimate` (Eq. 5) and, in
-:class:`~hexdoor_env.gait.TripodGait`, the feet's offsets from nominal and the per-tick foot
-targets of :meth:`~hexdoor_env.gait.TripodGait.plan`.  Their results are
-bit-identical to the numpy and Python-float code, which stays the reference and runs whenever
-the kernels are absent, switched off, or hand a case back (non-finite input, a leg whose warm
-start fails, a one-tick rollout).  The kernels only remove numpy's per-call overhead, which is
-most of the cost on the 20-tick arrays of one env step.
+Each formula of the per-step path has one reference and at most one fast path beside it.
+``hexdoor_env/_fastpath.c`` is the fast path of five, each transcribed operation for operation from
+its reference:
+
+* ``rollout``: the numpy closed form of :meth:`~hexdoor_env.body_control.MassDamper.rollout`
+  (Eq. 7, with the rotations of :func:`~hexdoor_env.body_control.rotation_vectors_to_matrices`);
+* ``ik_batch``: the numpy of :func:`~hexdoor_env.kinematics.inverse_kinematics_batch` (Eqs 2-3);
+* ``foot_offsets``: the numpy of :meth:`~hexdoor_env.gait.TripodGait.offset_list` and of the
+  trigger's prediction (with :func:`~hexdoor_env.body_control.rotation_vector_rows` for the turn);
+* ``gait_ticks``: the numpy per-tick foot targets of :meth:`~hexdoor_env.gait.TripodGait.plan`;
+* ``stance_estimate``: the warm path of :meth:`~hexdoor_env.kinematics.StanceEstimator.estimate`
+  (Eq. 5), whose reference is in Python floats (its Newton solves agree with the numpy quartic
+  and SVD of :func:`~hexdoor_env.kinematics.body_pose_from_stance` only to rounding).
+
+Their results are bit-identical to the reference, which runs whenever the kernels are absent,
+switched off, or hand a case back (non-finite input, a leg whose warm start fails, a rotation fit
+that does not converge, a one-tick rollout).  The kernels only remove numpy's per-call overhead,
+which is most of the cost on the 20-tick arrays of one env step.  The F/T sensor's per-step
+formulas have no kernel; their fast path is in Python floats instead, beside their numpy reference
+(:mod:`hexdoor_env.ft_sensor`).  ``tests/test_fastpath.py`` and ``tests/test_speed_paths.py``
+compare each fast path with its reference.  Two formulas exist in two roundings, because episodes
+have always used both: Rodrigues' rotation of one vector and of a batch (see
+:func:`~hexdoor_env.body_control.rotation_vector_rows`), and the gait's predicted body pose for its
+landing targets and for its step trigger.
 
 The extension is built by ``pip install`` when a C compiler is available (``setup.py`` marks it
 optional, so an install without one still works, on numpy).  Set ``HEXDOOR_FASTPATH=0`` before

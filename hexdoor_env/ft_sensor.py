@@ -103,8 +103,10 @@ class FTSensorModel:
 
 
 # ---------------------------------------------------------------------------
-# The same two computations on Python floats, for the environment's per-step path
+# The per-step fast paths of the two numpy references above, on Python floats
 # ---------------------------------------------------------------------------
+# They have no C kernel: on six values numpy's per-call overhead is the whole cost, and Python
+# floats remove most of it.  tests/test_speed_paths.py checks that they give the references' bits.
 Floats = list[float]
 
 

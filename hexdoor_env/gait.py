@@ -39,7 +39,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hexdoor_env import fastpath
-from hexdoor_env.body_control import rotation_vector_rows, rotation_vectors_to_matrices
+from hexdoor_env.body_control import rotation_vectors_to_matrices
 from hexdoor_env.geometry import DEFAULT_GEOMETRY, TRIPODS, RobotGeometry
 
 FloatArray = NDArray[np.float64]
@@ -52,7 +52,6 @@ TRIPOD_INDICES: tuple[NDArray[np.int64], NDArray[np.int64]] = (
 )
 _TRIPOD_LISTS = tuple(idx.tolist() for idx in TRIPOD_INDICES)  # the same, as Python ints
 _TRIPOD_TUPLES = tuple(tuple(legs) for legs in _TRIPOD_LISTS)  # the same, for the C kernels
-Mat3 = tuple[float, float, float, float, float, float, float, float, float]  # row-major 3x3
 
 
 @dataclass(frozen=True)
@@ -89,13 +88,29 @@ def predict_pose(pose: FloatArray, velocity: FloatArray, horizon: float) -> Floa
     return out
 
 
+def _plain_product(a: FloatArray, b: FloatArray) -> FloatArray:
+    """``a @ b`` for rows ``a`` of three columns and a 3x3 ``b``, each entry summed left to right.
+
+    ``a[:, 0] b[0] + a[:, 1] b[1] + a[:, 2] b[2]`` in elementwise operations, which round exactly
+    as the C kernel's sums; ``@`` hands the product to BLAS, whose fused multiply-adds do not.
+    """
+    return a[:, 0:1] * b[0] + a[:, 1:2] * b[1] + a[:, 2:3] * b[2]
+
+
 def swing_path(start: FloatArray, end: FloatArray, s: FloatArray, height: float) -> FloatArray:
     """Foot positions along a swing, shape (len(s), n_feet, 3), for swing progress ``s`` in [0, 1].
 
     The feet move from ``start`` to ``end`` (``(n_feet, 3)`` each) along :func:`swing_profile`.
     """
-    blend, lift = swing_profile(s, height)
-    path = start + blend[:, None, None] * (end - start)
+    return _swing_feet(start, end - start, *swing_profile(s, height))
+
+
+def _swing_feet(start: FloatArray, travel: FloatArray, blend: FloatArray, lift: FloatArray) -> FloatArray:
+    """:func:`swing_path` for a profile already computed: ``(ticks,)`` ``blend`` and ``lift``.
+
+    ``start + blend * travel``, raised by ``lift``; ``_fastpath.c`` (``gait_ticks``) transcribes it.
+    """
+    path = start + blend[:, None, None] * travel
     path[:, :, 1] += lift[:, None]
     return path
 
@@ -136,8 +151,7 @@ class TripodGait:
         self.geometry = geometry
         self.params = params or GaitParams()
         self._nominal = geometry.home_feet_rcs  # (6, 3) feet in the RCS at home
-        self._nominal_xz = [(x, z) for x, _, z in self._nominal.tolist()]
-        self._nominal_xz_array = np.array(self._nominal_xz)  # for the C kernels
+        self._nominal_xz = np.ascontiguousarray(self._nominal[:, [0, 2]])  # their X and Z, for the C kernel
         self._profiles: dict[tuple[float, int, float], tuple[FloatArray, FloatArray, BoolArray]] = {}
         self.reset(geometry.home_feet_rcs)
 
@@ -153,7 +167,10 @@ class TripodGait:
         self._just_landed = -1
 
     def _feet_array(self) -> FloatArray:
-        """``feet`` as the C kernels take it (a no-op for the gait's own array)."""
+        """``feet`` as float64 and C-contiguous, as the kernels and the reference take it.
+
+        A no-op for the gait's own array.
+        """
         return np.ascontiguousarray(self.feet, dtype=np.float64)
 
     # -- decisions ------------------------------------------------------------
@@ -167,58 +184,45 @@ class TripodGait:
         if kernels is not None:  # the same arithmetic in C (hexdoor_env/fastpath.py)
             return kernels.foot_offsets(
                 self._feet_array(),
-                self._nominal_xz_array,
+                self._nominal_xz,
                 np.ascontiguousarray(pose, dtype=np.float64),
                 None,
                 0.0,
             )
-        (r00, r01, r02, x), (r10, r11, r12, y), (r20, r21, r22, z) = pose[:3].tolist()
-        return self._offsets_at((r00, r01, r02, r10, r11, r12, r20, r21, r22), (x, y, z))
+        pose = np.asarray(pose, dtype=np.float64)
+        return self._offsets_at(pose[:3, :3], pose[:3, 3]).tolist()
 
-    def _offsets_at(self, rot: Mat3, origin: tuple[float, float, float]) -> list[float]:
-        """:meth:`offsets` for the body at ``origin`` with the orientation ``rot``.
+    def _offsets_at(self, rot: FloatArray, origin: FloatArray) -> FloatArray:
+        """:meth:`offsets` for the body at ``origin`` with the orientation ``rot``: the reference.
 
-        Python floats: this runs once or twice per env step on six feet, where numpy's per-call
-        overhead would be the whole cost.
+        The feet in the body frame are ``R^T (f - o)``, in the row form ``(f - o) R``; only their
+        X and Z components count.  ``_fastpath.c`` (``foot_offsets``) transcribes this.
         """
-        r00, _, r02, r10, _, r12, r20, _, r22 = rot  # the Y column is not needed
-        ox, oy, oz = origin
-        out = []
-        for (fx, fy, fz), (nx, nz) in zip(self.feet.tolist(), self._nominal_xz, strict=True):
-            dx, dy, dz = fx - ox, fy - oy, fz - oz
-            # The X and Z components of R^T d (the foot in the body frame), off nominal.
-            x = dx * r00 + dy * r10 + dz * r20 - nx
-            z = dx * r02 + dy * r12 + dz * r22 - nz
-            out.append(math.sqrt(x * x + z * z))
-        return out
+        local = _plain_product(self._feet_array() - origin, rot) - self._nominal
+        return np.sqrt(local[:, 0] * local[:, 0] + local[:, 2] * local[:, 2])
 
     def _predicted_offsets(self, pose: FloatArray, velocity: FloatArray, horizon: float) -> list[float]:
-        """``offset_list(predict_pose(pose, velocity, horizon))``, in Python floats."""
+        """The trigger's prediction: :meth:`offset_list` at ``predict_pose(pose, velocity, horizon)``.
+
+        The turn ``Exp(w h) R`` is applied by :func:`_plain_product`, not by ``@`` as in
+        :func:`predict_pose`, whose BLAS product rounds differently: the step decisions were always
+        taken on these bits (the C kernel reproduces them), and rounding them as the landing targets
+        would change episodes.
+        """
         kernels = fastpath.kernels
         if kernels is not None:  # the same arithmetic in C
             return kernels.foot_offsets(
                 self._feet_array(),
-                self._nominal_xz_array,
+                self._nominal_xz,
                 np.ascontiguousarray(pose, dtype=np.float64),
                 np.ascontiguousarray(velocity, dtype=np.float64),
                 float(horizon),
             )
-        vx, vy, vz, wx, wy, wz = velocity.tolist()
-        (r00, r01, r02, x), (r10, r11, r12, y), (r20, r21, r22, z) = pose[:3].tolist()
-        turn = rotation_vector_rows(wx * horizon, wy * horizon, wz * horizon)
-        e00, e01, e02, e10, e11, e12, e20, e21, e22 = turn
-        rot = (  # Exp(w h) R
-            e00 * r00 + e01 * r10 + e02 * r20,
-            e00 * r01 + e01 * r11 + e02 * r21,
-            e00 * r02 + e01 * r12 + e02 * r22,
-            e10 * r00 + e11 * r10 + e12 * r20,
-            e10 * r01 + e11 * r11 + e12 * r21,
-            e10 * r02 + e11 * r12 + e12 * r22,
-            e20 * r00 + e21 * r10 + e22 * r20,
-            e20 * r01 + e21 * r11 + e22 * r21,
-            e20 * r02 + e21 * r12 + e22 * r22,
-        )
-        return self._offsets_at(rot, (x + vx * horizon, y + vy * horizon, z + vz * horizon))
+        pose = np.asarray(pose, dtype=np.float64)
+        velocity = np.asarray(velocity, dtype=np.float64)
+        turn = rotation_vectors_to_matrices(velocity[None, 3:] * horizon)[0]
+        origin = pose[:3, 3] + velocity[:3] * horizon
+        return self._offsets_at(_plain_product(turn, pose[:3, :3]), origin).tolist()
 
     def _landing_targets(self, pose: FloatArray, velocity: FloatArray, tripod: int) -> FloatArray:
         p = self.params
@@ -302,14 +306,12 @@ class TripodGait:
         if self.swing_tripod >= 0:
             legs = TRIPOD_INDICES[self.swing_tripod]
             blend, lift, landed = self._swing_ticks(ticks, dt)
-            path = self._swing_start + blend * self._swing_travel  # swing_path, with a cached profile
-            path[:, :, 1] += lift
-            feet[:, legs] = path
-            stance[:, legs] = landed
+            feet[:, legs] = _swing_feet(self._swing_start, self._swing_travel, blend, lift)
+            stance[:, legs] = landed[:, None]
         return feet, stance
 
     def _swing_ticks(self, ticks: int, dt: float) -> tuple[FloatArray, FloatArray, BoolArray]:
-        """:func:`swing_profile` of the next ``ticks`` ticks and their landed flags, broadcastable.
+        """:func:`swing_profile` of the next ``ticks`` ticks and their landed flags, ``(ticks,)`` each.
 
         Every swing passes through the same elapsed times, so the profiles are cached by them:
         after the first swing no step computes one.
@@ -320,7 +322,7 @@ class TripodGait:
             t = self.swing_elapsed + dt * np.arange(1, ticks + 1)
             s = np.minimum(np.maximum(t / self.params.swing_duration, 0.0), 1.0)
             blend, lift = swing_profile(s, self.params.swing_height)
-            entry = (blend[:, None, None], lift[:, None], (s >= 1.0)[:, None])
+            entry = (blend, lift, s >= 1.0)
             if len(self._profiles) > 4096:  # odd tick counts or clocks: do not grow without bound
                 self._profiles.clear()
             self._profiles[key] = entry

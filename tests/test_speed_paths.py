@@ -333,6 +333,7 @@ def test_touch_reflex_reuse_of_the_held_ik() -> None:
 # ---------------------------------------------------------------------------
 def test_sensor_readout_and_wrench_are_bit_identical() -> None:
     rng = np.random.default_rng(19)
+    poses = np.random.default_rng(20)  # the tool's orientation, mass and centre for contact_wrench
     for k in range(200):
         model = FTSensorModel(
             force_noise_std=rng.uniform(0, 2),
@@ -347,6 +348,18 @@ def test_sensor_readout_and_wrench_are_bit_identical() -> None:
         expected, saturated = model.measure(wrench, np.random.default_rng(k))
         got, got_saturated = ft_sensor.SensorReadout(model).measure(wrench.tolist(), np.random.default_rng(k))
         assert np.array(got).tobytes() == expected.tobytes() and got_saturated == saturated
+        # Any orientation, mass and centre of mass, not only those an episode reaches.
+        rot = rotation(poses.normal(size=3), poses.uniform(0.0, np.pi))
+        raw_f, raw_t, com = (
+            poses.normal(scale=100, size=3),
+            poses.normal(scale=5, size=3),
+            poses.normal(size=3),
+        )
+        mass = poses.uniform(0.1, 5.0)
+        expected = ft_sensor.contact_wrench(raw_f, raw_t, rot, mass, com)
+        floats = raw_f.tolist(), raw_t.tolist(), rot[1].tolist(), mass, com.tolist()
+        got = ft_sensor.contact_wrench_floats(*floats)
+        assert np.array(got).tobytes() == expected.tobytes()
     env = make_env()
     env.reset(seed=4)
     for _ in range(40):

@@ -3,6 +3,11 @@
 :func:`body_pose_from_stance` is the reference; the rotation fits, the trilateration and
 :class:`_GroundFit` here are shared with the warm-started
 :class:`~hexdoor_env.kinematics.stance_estimator.StanceEstimator`.
+
+They work on Python floats, and they are also what ``_fastpath.c`` transcribes bit for bit: the
+Newton iterations for the rotation (:func:`_polar_rotation`, :func:`_rotation_near`) agree with the
+SVD of :func:`_nearest_rotation` only to rounding, so the SVD (the mathematical reference, and the
+fallback where they do not converge) could not stand in for them without changing episodes.
 """
 
 from __future__ import annotations
@@ -32,19 +37,13 @@ _ROTATION_STEP_TOL = 1e-8
 _POLAR_MIN_DET = 0.5
 
 
-def _det3(m: FloatArray) -> float:
-    """Determinant of a 3x3 matrix in Python floats (``np.linalg.det`` costs ~7 us on a 3x3)."""
-    (a, b, c), (d, e, f), (g, h, i) = m.tolist()
-    return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
-
-
 def _nearest_rotation(m: FloatArray) -> FloatArray:
     """The rotation nearest to ``m`` in the Frobenius norm (SVD polar factor with det = +1)."""
     u_mat, _, vt = np.linalg.svd(m)
     rot = np.asarray(u_mat @ vt, dtype=np.float64)
     # The sign must come from U V^T itself (+-1), not from det(m): the Kabsch matrix of feet on
     # flat ground has rank 2, so det(m) is rounding noise.
-    if _det3(rot) >= 0.0:
+    if np.linalg.det(rot) >= 0.0:
         return rot
     return np.asarray((u_mat * _FLIP_LAST) @ vt, dtype=np.float64)
 

@@ -1,8 +1,10 @@
 """Eq 5 tick after tick: :class:`StanceEstimator`, with warm-started leg forward kinematics.
 
 The same pose as :func:`~hexdoor_env.kinematics.stance.body_pose_from_stance` for a stream of
-control ticks, at a fraction of the cost; it hands the same arithmetic to the C kernels where they
-are built (:mod:`hexdoor_env.fastpath`).
+control ticks (to rounding: Newton steps stand in for the quartic and the SVD), at a fraction of the
+cost.  Its Python-float code is the reference of the C kernel ``stance_estimate``
+(:mod:`hexdoor_env.fastpath`), which transcribes it bit for bit and hands back every case that needs
+the quartic or the SVD.
 """
 
 from __future__ import annotations
