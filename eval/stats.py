@@ -46,14 +46,16 @@ def _stats(values: Sequence[float | None], keys: Sequence[str]) -> dict[str, flo
 def handle_lateral_offset(scenario: Mapping[str, Any]) -> float:
     """|handle - robot| along the door plane at the start (m), from a scenario dict.
 
-    The handle axis is ``door_width / 2 - HANDLE_BACKSET`` from the door centre, on the
+    The handle axis is ``door_width / 2 - handle_backset`` from the door centre (a record from
+    before ``handle_backset`` existed: the scene's ``HANDLE_BACKSET``), on the
     scenario's ``handle_side`` as the robot facing the door sees it (right = world ``-y``);
     the robot centre is at world ``y = lateral_offset``.
     """
     from hexdoor_env.scene import HANDLE_BACKSET
 
     sign = -1.0 if scenario["handle_side"] == "right" else 1.0
-    handle_y = sign * (float(scenario["door_width"]) / 2.0 - HANDLE_BACKSET)
+    backset = float(scenario.get("handle_backset", HANDLE_BACKSET))
+    handle_y = sign * (float(scenario["door_width"]) / 2.0 - backset)
     return abs(handle_y - float(scenario["lateral_offset"]))
 
 

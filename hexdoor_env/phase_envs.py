@@ -38,7 +38,6 @@ from hexdoor_env.door_env import (
 from hexdoor_env.geometry import DEFAULT_GEOMETRY, RobotGeometry
 from hexdoor_env.scenario import Scenario, ScenarioDistribution, paper_distribution, pinned_from_reset_options
 from hexdoor_env.scene import (
-    HANDLE_BACKSET,
     HANDLE_LEVER_LENGTH,
     HANDLE_LEVER_RADIUS,
     HANDLE_NECK_LENGTH,
@@ -101,6 +100,13 @@ class HandleFrame:
         out: unit vector from the door face towards the robot, along the neck.
         lever: unit vector along the lever, from the axis to its free end.
         up: unit vector normal to the lever in the door plane, upwards (tilts as the handle turns).
+        neck_length: door face to the lever's axis (m).
+        neck_radius: the neck's radius (m).
+        lever_length: handle axis to the lever's end (m).
+        lever_radius: the lever's radius (m).
+
+    The sizes default to the scene's constants; :func:`handle_frame` reads them from the model,
+    so that the predicate follows the scenario's handle (``Scenario.handle_lever_length`` ...).
     """
 
     face_point: FloatArray
@@ -108,23 +114,42 @@ class HandleFrame:
     out: FloatArray
     lever: FloatArray
     up: FloatArray
+    neck_length: float = HANDLE_NECK_LENGTH
+    neck_radius: float = HANDLE_NECK_RADIUS
+    lever_length: float = HANDLE_LEVER_LENGTH
+    lever_radius: float = HANDLE_LEVER_RADIUS
 
 
 @dataclass(frozen=True)
 class HandleIds:
-    """Ids of the handle's elements in one compiled model (looked up once by name)."""
+    """Ids of the handle's elements in one compiled model (looked up once by name), and its sizes.
+
+    The sizes (m) are read from the model: ``neck_length`` from the ``handle_axis`` site,
+    ``neck_radius`` and ``lever_radius`` from the capsules' radii, ``lever_length`` from the
+    lever capsule's length (the handle axis to the centre of its rounded end).
+    """
 
     body: int
     axis_site: int
     lever_geom: int
+    neck_length: float = HANDLE_NECK_LENGTH
+    neck_radius: float = HANDLE_NECK_RADIUS
+    lever_length: float = HANDLE_LEVER_LENGTH
+    lever_radius: float = HANDLE_LEVER_RADIUS
 
     @classmethod
     def of(cls, model: mujoco.MjModel) -> HandleIds:
-        """Look the ids up in ``model``."""
+        """Look the ids and the sizes up in ``model``."""
+        axis_site = model.site(C.HANDLE_AXIS_SITE).id
+        lever = model.geom(C.HANDLE_LEVER_GEOM).id
         return cls(
             body=model.body(C.HANDLE_BODY).id,
-            axis_site=model.site(C.HANDLE_AXIS_SITE).id,
-            lever_geom=model.geom(C.HANDLE_LEVER_GEOM).id,
+            axis_site=axis_site,
+            lever_geom=lever,
+            neck_length=abs(float(model.site_pos[axis_site, 1])),
+            neck_radius=float(model.geom_size[model.geom(C.HANDLE_NECK_GEOM).id, 0]),
+            lever_length=2.0 * float(model.geom_size[lever, 1]),
+            lever_radius=float(model.geom_size[lever, 0]),
         )
 
 
@@ -149,7 +174,17 @@ def handle_frame(model: mujoco.MjModel, data: mujoco.MjData, ids: HandleIds | No
     up /= np.linalg.norm(up)
     if up @ _Z_WORLD < 0.0:
         up = -up
-    return HandleFrame(face_point=face, axis_point=axis, out=out, lever=lever, up=up)
+    return HandleFrame(
+        face_point=face,
+        axis_point=axis,
+        out=out,
+        lever=lever,
+        up=up,
+        neck_length=ids.neck_length,
+        neck_radius=ids.neck_radius,
+        lever_length=ids.lever_length,
+        lever_radius=ids.lever_radius,
+    )
 
 
 @dataclass(frozen=True)
@@ -202,12 +237,12 @@ def handle_turning_pose(
     rel = rod_top - frame.axis_point
     along = float(rel @ frame.lever)
     height = float(rel @ frame.up)
-    rest = HANDLE_LEVER_RADIUS + r
+    rest = frame.lever_radius + r
     at_lever_height = rod_top - rest * tool_up
     depth = float((at_lever_height - frame.face_point) @ frame.out)
     upright = float(tool_up @ frame.up) >= math.cos(math.radians(tol.tilt_deg))
-    in_gap = r - tol.depth <= depth <= HANDLE_NECK_LENGTH - HANDLE_LEVER_RADIUS - r + tol.depth
-    on_lever = HANDLE_NECK_RADIUS + r - tol.lateral <= along <= HANDLE_LEVER_LENGTH - r
+    in_gap = r - tol.depth <= depth <= frame.neck_length - frame.lever_radius - r + tol.depth
+    on_lever = frame.neck_radius + r - tol.lateral <= along <= frame.lever_length - r
     resting = rest - tol.height_below <= height <= rest + tol.height_above
     return bool(upright and in_gap and on_lever and resting)
 
@@ -224,23 +259,23 @@ def handle_turning_tip(frame: HandleFrame, geometry: RobotGeometry = DEFAULT_GEO
     lever ``GOAL_ALONG_LEVER`` from the handle axis, the tool upright.
     """
     r = geometry.tool_rod_radius
-    depth = 0.5 * (r + HANDLE_NECK_LENGTH - HANDLE_LEVER_RADIUS - r)
+    depth = 0.5 * (r + frame.neck_length - frame.lever_radius - r)
     rod_top = (
         frame.face_point
         + depth * frame.out
         + GOAL_ALONG_LEVER * frame.lever
-        + (HANDLE_LEVER_RADIUS + r) * frame.up
+        + (frame.lever_radius + r) * frame.up
     )
     return rod_top - geometry.tool_drop * frame.up
 
 
 def handle_axis_y(scenario: Scenario) -> float:
-    """World ``y`` of the handle axis of a closed door (m): ``+-(door_width / 2 - HANDLE_BACKSET)``.
+    """World ``y`` of the handle axis of a closed door (m): ``+-(door_width / 2 - handle_backset)``.
 
     ``handle_side`` is as the robot facing the door sees it: right = world ``-y``.
     """
     sign = -1.0 if scenario.handle_side == "right" else 1.0
-    return sign * (scenario.door_width / 2.0 - HANDLE_BACKSET)
+    return sign * (scenario.door_width / 2.0 - scenario.handle_backset)
 
 
 # ---------------------------------------------------------------------------

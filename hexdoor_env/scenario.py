@@ -39,10 +39,19 @@ from types import MappingProxyType
 from typing import Any, ClassVar
 
 import numpy as np
+from numpy.typing import NDArray
 
 from hexdoor_env.ft_sensor import FTSensorModel
 from hexdoor_env.geometry import DEFAULT_GEOMETRY, RobotGeometry
-from hexdoor_env.scene import DoorParameters
+from hexdoor_env.scene import (
+    HANDLE_BACKSET,
+    HANDLE_LEVER_LENGTH,
+    HANDLE_LEVER_RADIUS,
+    HANDLE_NECK_RADIUS,
+    HANDLE_ROSE_RADIUS,
+    LEAF_THICKNESS,
+    DoorParameters,
+)
 
 __all__ = [
     "FT_BIAS_FORCE_LIMIT",
@@ -75,6 +84,13 @@ _DOOR_FIELDS = (
     "locked",
     "handle_jammed",
     "floor_friction",
+    "door_thickness",
+    "handle_backset",
+    "handle_lever_length",
+    "handle_neck_radius",
+    "handle_lever_radius",
+    "handle_rose_radius",
+    "closer_preload",
 )
 #: Numeric door fields whose allowed range is exactly :meth:`DoorParameters.ranges`.
 _DOOR_RANGE_FIELDS = (
@@ -84,6 +100,13 @@ _DOOR_RANGE_FIELDS = (
     "closer_stiffness",
     "closer_damping",
     "hinge_friction",
+    "door_thickness",
+    "handle_backset",
+    "handle_lever_length",
+    "handle_neck_radius",
+    "handle_lever_radius",
+    "handle_rose_radius",
+    "closer_preload",
 )
 #: Ranges of the fields that do not come from :class:`DoorParameters` (``floor_friction``
 #: is further intersected with the scene's own range so the two cannot disagree).
@@ -151,6 +174,37 @@ class Scenario:
         floor_friction: sliding friction coefficient between feet and floor
             (0.3..2.0).
         hinge_friction: dry friction torque of the door hinge (N m).
+        door_thickness: leaf thickness (m, 0.035..0.054; default 0.040).  Real leaves are 35-40
+            mm (interior) to 54 mm (solid and fire doors).  The robot-side face stays the door
+            plane ``x = 0``: the leaf grows away from the robot, the hinge axis (at the far face),
+            the latch bolt and its strike (at mid-thickness) move with it.  The narrowest door
+            (``door_width`` 0.98 m) is computed for the 40 mm leaf: a 54 mm leaf leaves the robot
+            26 mm of the 40 mm clearance there.
+        handle_backset: handle axis to the leaf's free edge (m, 0.050..0.070; default 0.065),
+            the common lock backsets 50, 55, 60 and 70 mm.  It moves the handle along the door.
+        handle_lever_length: handle axis to the lever's end (m, 0.10..0.15; default 0.13), the
+            lever handles of 100-150 mm.  The expert rests its rod 50 mm back from the neck
+            (``ExpertParams.lever_backoff``), well inside the shortest lever.
+        handle_neck_radius: radius of the neck between the rose and the lever (m,
+            0.008..0.0125; default 0.012), necks of 16-25 mm.
+        handle_lever_radius: radius of the lever (m, 0.008..0.0125; default 0.011), levers of
+            16-25 mm.  The door-lever gap the 20 mm tool rod enters is the 60 mm neck length
+            less this radius (47.5-52 mm).  The expert keeps its priors (12 mm neck, 11 mm
+            lever) whatever the handle is.
+        handle_rose_radius: radius of the round rose on the door face (m, 0.025..0.032;
+            default 0.028), roses of 50-64 mm; it stays 18 mm or more inside the leaf's edge at
+            the smallest backset.
+        closer_preload: the closer spring's reference beyond closed (rad, 0..1.5; default 0.35):
+            the leaf is held shut with ``closer_stiffness * closer_preload`` (4.2 N m by
+            default, 0-18 N m at the default stiffness) and the spring torque at an opening
+            angle ``q`` is ``closer_stiffness * (q + closer_preload)``.  The range is the
+            scene's (:meth:`hexdoor_env.scene.DoorParameters.ranges`); the expert opened the
+            paper door (seed 1000, ``HexDoor-v0``) at both ends of it.
+
+    The handle-height band (``handle_height``) is computed for the default radii; the largest
+    radii allowed take 0.5 mm (neck) and 1.5 mm (lever) of its 10 mm margins.  The neck length
+    (60 mm stand-off of the lever from the door face), the rose's 8 mm thickness and the latch
+    bolt stay the scene's constants.
     """
 
     door_width: float = 1.130
@@ -169,6 +223,13 @@ class Scenario:
     ft_bias: Bias = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     floor_friction: float = 1.0
     hinge_friction: float = 0.5
+    door_thickness: float = LEAF_THICKNESS
+    handle_backset: float = HANDLE_BACKSET
+    handle_lever_length: float = HANDLE_LEVER_LENGTH
+    handle_neck_radius: float = HANDLE_NECK_RADIUS
+    handle_lever_radius: float = HANDLE_LEVER_RADIUS
+    handle_rose_radius: float = HANDLE_ROSE_RADIUS
+    closer_preload: float = 0.35
 
     HANDLE_SIDES: ClassVar[tuple[str, str]] = _HANDLE_SIDES
 
@@ -199,7 +260,8 @@ class Scenario:
         """Allowed closed range of every numeric scalar field, in field order.
 
         The door fields (``door_width``, ``door_height``, ``handle_height``,
-        ``closer_stiffness``, ``closer_damping``, ``hinge_friction``) are taken
+        ``closer_stiffness``, ``closer_damping``, ``hinge_friction`` and the geometry fields
+        ``door_thickness`` ... ``handle_rose_radius``, ``closer_preload``) are taken
         from :meth:`hexdoor_env.scene.DoorParameters.ranges`; ``floor_friction``
         is 0.3..2.0 intersected with the scene's range.
 
@@ -375,10 +437,23 @@ def _check_names(names: Mapping[str, object], what: str) -> None:
 # ---------------------------------------------------------------------------
 Bound = float | tuple[float, ...]
 
-#: Fields added after the first release.  They draw their random numbers after the others and
-#: only in a distribution with a uniform or choice rule for one of them, so that adding a field
-#: leaves every earlier distribution's draws, and so its episodes, as they were.
-_LATER_FIELDS: tuple[str, ...] = ("handle_jammed",)
+#: Fields added after the first release, in groups by when they were added.  Each group draws its
+#: random numbers after the others, in a call of its own made only in a distribution with a
+#: uniform or choice rule for one of the group's fields, so that adding a group leaves every
+#: earlier distribution's draws, and so its episodes, as they were.
+_LATER_GROUPS: tuple[tuple[str, ...], ...] = (
+    ("handle_jammed",),
+    (
+        "door_thickness",
+        "handle_backset",
+        "handle_lever_length",
+        "handle_neck_radius",
+        "handle_lever_radius",
+        "handle_rose_radius",
+        "closer_preload",
+    ),
+)
+_LATER_FIELDS: tuple[str, ...] = tuple(name for group in _LATER_GROUPS for name in group)
 
 
 def _slots(names: Sequence[str]) -> tuple[dict[str, slice], int]:
@@ -393,7 +468,7 @@ def _slots(names: Sequence[str]) -> tuple[dict[str, slice], int]:
 
 
 _SLOTS, _TOTAL_DRAWS = _slots([n for n in Scenario.field_names() if n not in _LATER_FIELDS])
-_LATER_SLOTS, _LATER_DRAWS = _slots(_LATER_FIELDS)
+_GROUP_SLOTS: tuple[tuple[dict[str, slice], int], ...] = tuple(_slots(group) for group in _LATER_GROUPS)
 
 
 def _check_value(name: str, value: Any) -> None:
@@ -479,9 +554,10 @@ class ScenarioDistribution:
         fixed size) whatever the rules and whatever is pinned; each field reads
         its own slots.  Pinned fields are drawn too and then overridden, so
         pinning one field leaves every other field as the unpinned draw.  Fields
-        added after the first release (``handle_jammed``) read a second call,
-        made only when a uniform or choice rule names one of them, so that a
-        distribution without such a rule draws what it drew before they existed.
+        added after the first release read further calls, one per group (first
+        ``handle_jammed``; then the door and handle geometry and ``closer_preload``),
+        each made only when a uniform or choice rule names one of the group's fields,
+        so that a distribution without such a rule draws what it drew before they existed.
 
         Args:
             rng: the random source; the result is a function of its state.
@@ -496,21 +572,23 @@ class ScenarioDistribution:
         """
         pinned = dict(pinned or {})
         _check_names(pinned, "pinned field")
-        u = rng.random(_TOTAL_DRAWS)
-        later = any(name in self.uniform or name in self.choice for name in _LATER_FIELDS)
-        u_later = rng.random(_LATER_DRAWS) if later else np.zeros(_LATER_DRAWS)
+        draws: list[tuple[dict[str, slice], NDArray[np.float64]]] = [(_SLOTS, rng.random(_TOTAL_DRAWS))]
+        for group_slots, size in _GROUP_SLOTS:
+            drawn = any(name in self.uniform or name in self.choice for name in group_slots)
+            draws.append((group_slots, rng.random(size) if drawn else np.zeros(size)))
         values: dict[str, Any] = {}
-        for name, slots in (*_SLOTS.items(), *_LATER_SLOTS.items()):
-            draw = u_later[slots] if name in _LATER_SLOTS else u[slots]
-            if name in self.uniform:
-                lo, hi = (np.asarray(b, dtype=np.float64) for b in self.uniform[name])
-                x = lo + (hi - lo) * draw
-                values[name] = tuple(float(v) for v in x) if name == "ft_bias" else float(x[0])
-            elif name in self.choice:
-                options = self.choice[name]
-                values[name] = options[min(int(draw[0] * len(options)), len(options) - 1)]
-            elif name in self.fixed:
-                values[name] = self.fixed[name]
+        for group_slots, u in draws:
+            for name, slots in group_slots.items():
+                draw = u[slots]
+                if name in self.uniform:
+                    lo, hi = (np.asarray(b, dtype=np.float64) for b in self.uniform[name])
+                    x = lo + (hi - lo) * draw
+                    values[name] = tuple(float(v) for v in x) if name == "ft_bias" else float(x[0])
+                elif name in self.choice:
+                    options = self.choice[name]
+                    values[name] = options[min(int(draw[0] * len(options)), len(options) - 1)]
+                elif name in self.fixed:
+                    values[name] = self.fixed[name]
         values.update(pinned)
         return Scenario(**values)
 

@@ -52,6 +52,8 @@ HANDLE_NECK_LENGTH = 0.06  # m, door face to lever axis
 HANDLE_NECK_RADIUS = 0.012  # m
 HANDLE_LEVER_LENGTH = 0.13  # m
 HANDLE_LEVER_RADIUS = 0.011  # m
+HANDLE_ROSE_RADIUS = 0.028  # m, the round rose (escutcheon) on the door face
+HANDLE_ROSE_THICKNESS = 0.008  # m
 HANDLE_RANGE = 0.8  # rad, rest stop to end stop
 # rad, what a jammed handle still turns: free play, short of the latch cam's slack
 # (LATCH_CAM_SLACK / LATCH_CAM_GAIN = 0.14 rad), so the bolt never moves.
@@ -95,6 +97,13 @@ class DoorParameters:
     locked: bool = False  # a deadbolt: the handle turns but the door stays shut
     handle_jammed: bool = False  # the handle turns no more than HANDLE_JAM_PLAY: the latch holds
     floor_friction: float = 1.0  # sliding friction coefficient feet-floor
+    # Door and handle geometry (the defaults are the module constants of the same name).
+    door_thickness: float = LEAF_THICKNESS  # m, leaf thickness
+    handle_backset: float = HANDLE_BACKSET  # m, handle axis to the leaf's free edge
+    handle_lever_length: float = HANDLE_LEVER_LENGTH  # m, handle axis to the lever's end
+    handle_neck_radius: float = HANDLE_NECK_RADIUS  # m
+    handle_lever_radius: float = HANDLE_LEVER_RADIUS  # m
+    handle_rose_radius: float = HANDLE_ROSE_RADIUS  # m
 
     def validate(self, geometry: RobotGeometry = DEFAULT_GEOMETRY) -> None:
         """Raise ``ValueError`` naming the first parameter outside its allowed range."""
@@ -121,7 +130,20 @@ class DoorParameters:
             "handle_stiffness": (0.1, 50.0),
             "handle_preload": (0.0, 2.0),
             "floor_friction": (0.1, 3.0),
+            **DOOR_GEOMETRY_RANGES,
         }
+
+
+#: Allowed ranges of the door and handle geometry (m): real doors, narrowed where the tool or
+#: the expert cannot work (the reasons are in :class:`hexdoor_env.scenario.Scenario`'s docstring).
+DOOR_GEOMETRY_RANGES: dict[str, tuple[float, float]] = {
+    "door_thickness": (0.035, 0.054),  # interior 35-40 mm to solid / fire doors 54 mm
+    "handle_backset": (0.05, 0.07),  # the common 50, 55, 60 and 70 mm lock backsets
+    "handle_lever_length": (0.10, 0.15),  # lever handles 100-150 mm
+    "handle_neck_radius": (0.008, 0.0125),  # 16-25 mm necks
+    "handle_lever_radius": (0.008, 0.0125),  # 16-25 mm levers
+    "handle_rose_radius": (0.025, 0.032),  # 50-64 mm round roses
+}
 
 
 def handle_height_range(geometry: RobotGeometry = DEFAULT_GEOMETRY) -> tuple[float, float]:
@@ -129,7 +151,10 @@ def handle_height_range(geometry: RobotGeometry = DEFAULT_GEOMETRY) -> tuple[flo
 
     The vertical rod must span the lever (axis +- neck radius) and the horizontal
     rod must pass above the lever top; the body may shift its height by
-    +-4 cm from home inside the legs' workspace.
+    +-4 cm from home inside the legs' workspace.  The radii are the defaults
+    (``HANDLE_NECK_RADIUS``, ``HANDLE_LEVER_RADIUS``), so that the band does not move with the
+    handle: the largest radii :data:`DOOR_GEOMETRY_RANGES` allows (12.5 mm) take 0.5 / 1.5 mm
+    of the 10 mm margins.
     """
     low, high = geometry.tool_rod_height_range
     shift = 0.04
@@ -216,7 +241,7 @@ class _SceneWriter:
             self.hinge_y = -(door.door_width / 2 + DOOR_GAP)
             self.door_rot = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
             self.sigma = -1.0
-        self.hinge_pos = np.array([LEAF_THICKNESS, self.hinge_y, 0.0])
+        self.hinge_pos = np.array([door.door_thickness, self.hinge_y, 0.0])
 
     # -- top level ---------------------------------------------------------
     def xml(self) -> str:
@@ -322,10 +347,10 @@ class _SceneWriter:
             f' pos="{_f([wx, 0.0, open_h + 0.3])}" size="{_f([wx, half_open, 0.3])}"/>',
             # door stop strips on the far side of the frame (visual; the hinge limit is the stop)
             f'    <geom name="frame_stop_left" class="env" type="box" contype="0" conaffinity="0" material="wood"'
-            f' pos="{_f([LEAF_THICKNESS + 0.01, half_open - 0.01, open_h / 2])}"'
+            f' pos="{_f([d.door_thickness + 0.01, half_open - 0.01, open_h / 2])}"'
             f' size="{_f([0.01, 0.012, open_h / 2])}"/>',
             f'    <geom name="frame_stop_right" class="env" type="box" contype="0" conaffinity="0"'
-            f' material="wood" pos="{_f([LEAF_THICKNESS + 0.01, -half_open + 0.01, open_h / 2])}"'
+            f' material="wood" pos="{_f([d.door_thickness + 0.01, -half_open + 0.01, open_h / 2])}"'
             f' size="{_f([0.01, 0.012, open_h / 2])}"/>',
         ]
         lines += self.strikes()
@@ -338,7 +363,7 @@ class _SceneWriter:
         """Keeper of the spring bolt (and of the deadbolt), fixed in the latch-side jamb."""
         d, s = self.d, self.sigma
         edge = DOOR_GAP + d.door_width
-        bolt_y = -s * LEAF_THICKNESS / 2
+        bolt_y = -s * d.door_thickness / 2
         out = []
         if d.latch:
             lo, hi = BOLT_HALF_THICKNESS + 0.001, BOLT_HALF_THICKNESS + 0.015
@@ -482,10 +507,10 @@ class _SceneWriter:
     # -- door --------------------------------------------------------------
     def door_body(self) -> str:
         d, s = self.d, self.sigma
-        t = LEAF_THICKNESS
+        t = d.door_thickness
         w, h = d.door_width, d.door_height
         leaf_centre = [DOOR_GAP + w / 2, -s * t / 2, FLOOR_GAP + h / 2]
-        handle_pos = [DOOR_GAP + w - HANDLE_BACKSET, -s * t, d.handle_height]
+        handle_pos = [DOOR_GAP + w - d.handle_backset, -s * t, d.handle_height]
         lines = [
             f'    <body name="{C.DOOR_BODY}" childclass="env" pos="{_f(self.hinge_pos)}" quat="{_quat(self.door_rot)}">',
             f'      <joint name="{C.DOOR_HINGE}" type="hinge" axis="0 0 {s:g}" range="0 1.9"'
@@ -518,12 +543,13 @@ class _SceneWriter:
             f' stiffness="{d.handle_stiffness}" springref="{-d.handle_preload}" damping="0.05" armature="0.002"/>',
             f'        <site name="{C.HANDLE_AXIS_SITE}" pos="0 {neck_end:.6g} 0" size="0.008" group="3"/>',
             f'        <geom name="{C.HANDLE_ROSE_GEOM}" type="cylinder" material="metal"'
-            f' fromto="0 0 0 0 {-s * 0.008:.6g} 0" size="0.028" mass="0.05"/>',
+            f' fromto="0 0 0 0 {-s * HANDLE_ROSE_THICKNESS:.6g} 0" size="{d.handle_rose_radius}" mass="0.05"/>',
             f'        <geom name="{C.HANDLE_NECK_GEOM}" type="capsule" material="metal"'
-            f' fromto="0 {-s * 0.008:.6g} 0 0 {neck_end:.6g} 0" size="{HANDLE_NECK_RADIUS}" mass="0.1"/>',
+            f' fromto="0 {-s * HANDLE_ROSE_THICKNESS:.6g} 0 0 {neck_end:.6g} 0" size="{d.handle_neck_radius}"'
+            ' mass="0.1"/>',
             f'        <geom name="{C.HANDLE_LEVER_GEOM}" type="capsule" material="metal"'
-            f' fromto="0 {neck_end:.6g} 0 {-HANDLE_LEVER_LENGTH} {neck_end:.6g} 0"'
-            f' size="{HANDLE_LEVER_RADIUS}" mass="0.15"/>',
+            f' fromto="0 {neck_end:.6g} 0 {-d.handle_lever_length} {neck_end:.6g} 0"'
+            f' size="{d.handle_lever_radius}" mass="0.15"/>',
             "      </body>",
         ]
 
@@ -535,7 +561,7 @@ class _SceneWriter:
         back = 0.03
         diamond = frames.rot_z(np.pi / 4)
         return [
-            f'      <body name="{C.BOLT_BODY}" pos="{_f([edge, -s * LEAF_THICKNESS / 2, d.handle_height])}">',
+            f'      <body name="{C.BOLT_BODY}" pos="{_f([edge, -s * d.door_thickness / 2, d.handle_height])}">',
             f'        <joint name="{C.BOLT_SLIDE}" type="slide" axis="-1 0 0" range="0 {BOLT_STROKE}"'
             ' stiffness="150" springref="-0.01" damping="2" armature="0.01"/>',
             f'        <geom name="latch_bolt_hold" class="latch" type="box"'

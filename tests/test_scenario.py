@@ -36,6 +36,13 @@ PAPER_DOOR_FIELDS = (
     "locked",
     "handle_jammed",
     "floor_friction",
+    "door_thickness",
+    "handle_backset",
+    "handle_lever_length",
+    "handle_neck_radius",
+    "handle_lever_radius",
+    "handle_rose_radius",
+    "closer_preload",
 )
 
 
