@@ -62,6 +62,7 @@ __all__ = [
     "ScenarioDistribution",
     "blocked_distribution",
     "broad_distribution",
+    "envelope_distribution",
     "paper_distribution",
     "pinned_from_reset_options",
     "wide_distribution",
@@ -704,6 +705,30 @@ def broad_distribution() -> ScenarioDistribution:
     )
 
 
+def envelope_distribution() -> ScenarioDistribution:
+    """Every door :class:`Scenario` accepts: each field drawn over its whole range.
+
+    Every numeric door and robot field uniform over :meth:`Scenario.ranges` (door 0.98-2.0 m
+    wide and 1.3-3.0 m high, handle 0.942-1.069 m high, the robot up to 1.5 m off the door's
+    centre and 0.1-1.0 m from it, start yaw -45..45 deg, closer up to 200 N m/rad with its
+    preload and damping, hinge and floor friction, the door's thickness and the handle's
+    geometry), either handle side, and one door in seven locked.  The sensor is held to the
+    ``wide`` suite's limits (noise 0-2 N, bias up to 5 N and 0.2 N m): the accepted noise of
+    10 N is three times the expert's 3.5 N touch threshold, a sensor no search can use.  Many of
+    these doors cannot be opened by this robot; ``correct_outcome`` says where a stop is right.
+    """
+    wide = wide_distribution()
+    uniform: dict[str, tuple[Bound, Bound]] = {
+        name: bounds for name, bounds in Scenario.ranges().items() if name != "ft_noise_std"
+    }
+    uniform["ft_noise_std"] = (0.0, 2.0)
+    uniform["ft_bias"] = wide.uniform["ft_bias"]
+    return ScenarioDistribution(
+        uniform=uniform,
+        choice={"handle_side": ("left", "right"), "locked": (False,) * 6 + (True,)},
+    )
+
+
 #: Named suites; the distributions are immutable, so sharing them is safe.
 SUITES: Mapping[str, ScenarioDistribution] = MappingProxyType(
     {
@@ -711,5 +736,6 @@ SUITES: Mapping[str, ScenarioDistribution] = MappingProxyType(
         "wide": wide_distribution(),
         "blocked": blocked_distribution(),
         "broad": broad_distribution(),
+        "envelope": envelope_distribution(),
     }
 )

@@ -329,8 +329,22 @@ def test_blocked_is_paper_but_locked() -> None:
     assert [s.replace(locked=True) for s in paper] == blocked
 
 
+def test_envelope_draws_every_field_over_its_whole_range() -> None:
+    samples = _samples(SUITES["envelope"], seed=3, n=400)
+    for name, (lo, hi) in Scenario.ranges().items():
+        values = np.array([getattr(s, name) for s in samples])
+        top = 2.0 if name == "ft_noise_std" else hi  # the sensor held to the wide suite's limits
+        assert values.min() >= lo and values.max() <= top, name
+        # 400 uniform draws reach within 2 % of each end of the range
+        assert values.min() < lo + 0.02 * (top - lo) and values.max() > top - 0.02 * (top - lo), name
+    assert {s.handle_side for s in samples} == {"left", "right"}
+    assert 30 < sum(s.locked for s in samples) < 90  # 1/7 of 400 = 57
+    bias = np.array([s.ft_bias for s in samples])
+    assert np.abs(bias[:, :3]).max() <= 5.0 and np.abs(bias[:, 3:]).max() <= 0.2
+
+
 def test_suites() -> None:
-    assert set(SUITES) == {"paper", "wide", "blocked", "broad"}
+    assert set(SUITES) == {"paper", "wide", "blocked", "broad", "envelope"}
     assert SUITES["paper"] == paper_distribution()
     assert SUITES["wide"] == wide_distribution()
     assert SUITES["blocked"] == blocked_distribution()
