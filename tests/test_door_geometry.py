@@ -174,7 +174,8 @@ def test_the_closer_preload_is_the_holding_torque() -> None:
 def test_the_suites_draw_what_they_drew_before_the_geometry_fields() -> None:
     # Drawn by the code before these fields existed (commit 71cda56), seed 12345: the `broad`
     # suite with a rule for `handle_jammed` (the first later field), three samples and the next
-    # number of the stream.  No suite names a geometry field, so none draws the new call.
+    # number of the stream.  No suite older than the fields names one, so none of them draws the
+    # new call (``envelope``, added with them, does).
     dist = SUITES["broad"].with_rules(choice={"handle_jammed": (False, True)})
     rng = np.random.default_rng(12345)
     got = [dist.sample(rng) for _ in range(3)]
@@ -182,9 +183,12 @@ def test_the_suites_draw_what_they_drew_before_the_geometry_fields() -> None:
     assert [s.door_width for s in got] == [1.211882742916513, 1.1430935130965485, 1.3175087490763957]
     assert [s.lateral_offset for s in got] == [0.09830875358718982, -0.37053092382279973, -0.4949776662828682]
     assert int(rng.integers(2**63)) == 2403419021877873444
-    for suite in SUITES.values():
+    for name in ("paper", "wide", "blocked", "broad"):
+        suite = SUITES[name]
         names = set(suite.uniform) | set(suite.choice) | set(suite.fixed)
-        assert not names & set(GEOMETRY_FIELDS)
+        assert not names & set(GEOMETRY_FIELDS), name
+    envelope = SUITES["envelope"]
+    assert set(GEOMETRY_FIELDS) <= set(envelope.uniform)
 
 
 def test_a_geometry_rule_draws_its_own_call_without_moving_the_other_fields() -> None:
