@@ -29,6 +29,9 @@
 #include <math.h>
 #include <string.h>
 
+/* The packed layouts (LD_*, WC_*, GF_*), generated from hexdoor_env/fastpath_layouts.py. */
+#include "_fastpath_layouts.h"
+
 #define NUM_LEGS 6
 
 /* ------------------------------------------------------------------ buffers */
@@ -211,23 +214,7 @@ fail:
 }
 
 /* ------------------------------------------------------------------ Eqs 2-3 */
-/* Layout of the packed leg data (kinematics/leg_data.py, _LegData.packed). */
-enum {
-    LD_ROT = 0,          /* (6, 3, 3) */
-    LD_TRANS = 54,       /* (6, 3) */
-    LD_LO = 72,          /* (6, 3) */
-    LD_HI = 90,          /* (6, 3) */
-    LD_S = 108,
-    LD_H_U,
-    LD_H_S,
-    LD_DD,
-    LD_MINUS_2DU,
-    LD_CONST,
-    LD_COS_LIMIT,
-    LD_SIN_LIMIT,
-    LD_TINY,
-    LD_SIZE
-};
+/* The leg data (LD_*): hexdoor_env/_fastpath_layouts.h. */
 
 /*
  * ik_batch(poses, feet, leg_data, out_lengths, out_ok) -> int
@@ -323,25 +310,7 @@ fail:
 }
 
 /* ------------------------------------------------------------------ Eq. 5 */
-/* Layout of the packed warm-solve constants (kinematics.StanceEstimator._packed_constants). */
-enum {
-    WC_S = 0,
-    WC_H_S,
-    WC_H_S2,
-    WC_HALF_CONST,
-    WC_A_PER_RHO,
-    WC_INV_DD,
-    WC_QUARTER_INV_DU,
-    WC_C_MIN,
-    WC_RESIDUAL_TOL,
-    WC_MAX_STEPS,
-    WC_MIN_STEPS,
-    WC_STEP_TOL,
-    WC_ROT_MAX_STEPS,
-    WC_ROT_STEP_TOL,
-    WC_POLAR_MIN_DET,
-    WC_SIZE
-};
+/* The warm-solve constants (WC_*): hexdoor_env/_fastpath_layouts.h. */
 
 /* kinematics/stance_estimator.py, _warm_leg; returns 0 where the Python returns None. */
 static int warm_leg(double l1, double l2, double l3, double omega, const double *k, double out[4]) {
@@ -476,10 +445,7 @@ static int rotation_near(const double hm[9], const double guess[9], const double
     return 0;
 }
 
-/* Layout of a packed ground fit (kinematics/stance.py, _GroundFit.packed). */
-enum { GF_N = 0, GF_P1 = 1, GF_EX = 4, GF_EY = 7, GF_EZ = 10, GF_D = 13, GF_I, GF_J, GF_SIGN, GF_GROUND };
-/* ... and for n > 3 feet: [n, centroid (3), centred feet (n x 3)]. */
-enum { GF_CENTROID = 1, GF_CENTRED = 4 };
+/* A ground fit (GF_*): hexdoor_env/_fastpath_layouts.h. */
 
 /* _GroundFit.solve for three feet: _trilaterate, _points_to_matrix, _polar_rotation. */
 static int solve_three(const double *fit, const double body[][3], const double *k, double rot[9],
@@ -836,4 +802,12 @@ static struct PyModuleDef module = {
     PyModuleDef_HEAD_INIT, "_fastpath", "The 1 kHz control layer's arithmetic in C.", -1, methods, NULL, NULL, NULL, NULL,
 };
 
-PyMODINIT_FUNC PyInit__fastpath(void) { return PyModule_Create(&module); }
+PyMODINIT_FUNC PyInit__fastpath(void) {
+    PyObject *m = PyModule_Create(&module);
+    /* The layout table this module was built from (hexdoor_env/fastpath.py compares it). */
+    if (m != NULL && PyModule_AddStringConstant(m, "LAYOUTS_DIGEST", FASTPATH_LAYOUTS_DIGEST) < 0) {
+        Py_DECREF(m);
+        return NULL;
+    }
+    return m;
+}

@@ -27,13 +27,19 @@ landing targets and for its step trigger.
 
 The extension is built by ``pip install`` when a C compiler is available (``setup.py`` marks it
 optional, so an install without one still works, on numpy).  Set ``HEXDOOR_FASTPATH=0`` before
-importing ``hexdoor_env`` to run the reference; :func:`backend` says which one runs.
+importing ``hexdoor_env`` to run the reference; :func:`backend` says which one runs.  The packed
+arrays some kernels take have one layout table, :mod:`hexdoor_env.fastpath_layouts`, from which
+the C header is generated; a module built from another table is not used (the reference runs,
+with a warning).
 """
 
 from __future__ import annotations
 
 import os
+import warnings
 from types import ModuleType
+
+from hexdoor_env import fastpath_layouts
 
 #: Values of ``HEXDOOR_FASTPATH`` that switch the kernels off.
 _OFF = ("0", "false", "no", "off")
@@ -54,6 +60,17 @@ def _load() -> ModuleType | None:
     try:
         from hexdoor_env import _fastpath  # type: ignore[attr-defined]
     except ImportError:
+        return None
+    # The packed arrays' offsets are compiled in (hexdoor_env/_fastpath_layouts.h): a module built
+    # from another layout table would read misplaced values, so the reference runs instead.
+    built = getattr(_fastpath, "LAYOUTS_DIGEST", None)
+    if built != fastpath_layouts.DIGEST:
+        warnings.warn(
+            f"hexdoor_env._fastpath was built from another layout table ({built}, this code has "
+            f"{fastpath_layouts.DIGEST}): running the numpy reference; rebuild it with `pip install -e .`",
+            RuntimeWarning,
+            stacklevel=2,
+        )
         return None
     return _fastpath
 

@@ -10,8 +10,9 @@
 #      stable-baselines3>=2.4, in its `train` extra), which also compiles the C kernels (setup.py).
 #   4. A check that the C kernels import (rebuilt if their module went missing).
 #
-# A stamp file .venv/.installed-<hash> (hash of pyproject.toml, setup.py, the C source,
-# constraints.txt and this script) makes a second run a no-op for step 3. Environment knobs:
+# A stamp file .venv/.installed-<hash> (hash of pyproject.toml, setup.py, the C source and its
+# generated layout header, constraints.txt and this script) makes a second run a no-op for step 3.
+# Environment knobs:
 #   PYTHON=python3          interpreter used to create the venv
 #   VENV=.venv              virtualenv location (relative to the repo root)
 #   HEXDOOR_EXTRAS=dev,learn,train  extras for the editable install (learn: minari, h5py, jax and
@@ -102,7 +103,7 @@ else
 fi
 
 # ------------------------------------------------------------------ 3. Python packages
-hash_input="$(cat pyproject.toml setup.py hexdoor_env/_fastpath.c constraints.txt scripts/setup_env.sh; echo "extras=$EXTRAS")"
+hash_input="$(cat pyproject.toml setup.py hexdoor_env/_fastpath.c hexdoor_env/_fastpath_layouts.h constraints.txt scripts/setup_env.sh; echo "extras=$EXTRAS")"
 HASH="$(printf '%s' "$hash_input" | sha256sum | cut -c1-16)"
 STAMP="$VENV/.installed-$HASH"
 

@@ -13,6 +13,7 @@ import os
 import subprocess
 import sys
 from collections.abc import Iterator
+from pathlib import Path
 from types import ModuleType
 
 import gymnasium as gym
@@ -22,10 +23,13 @@ from numpy.typing import NDArray
 
 import hexdoor_env  # noqa: F401  (registers HexDoor-v0)
 from hexdoor_env import fastpath
+from hexdoor_env import fastpath_layouts as layouts
 from hexdoor_env import kinematics as kin
 from hexdoor_env.body_control import MassDamper
 from hexdoor_env.gait import TripodGait
-from hexdoor_env.geometry import DEFAULT_GEOMETRY
+from hexdoor_env.geometry import DEFAULT_GEOMETRY, NUM_LEGS
+from hexdoor_env.kinematics.leg_data import _leg_data
+from hexdoor_env.kinematics.stance import _GroundFit
 
 FloatArray = NDArray[np.float64]
 KERNELS = fastpath.kernels
@@ -65,6 +69,81 @@ def test_switching_the_kernels_off_selects_numpy() -> None:
     env = {**os.environ, "HEXDOOR_FASTPATH": "0"}
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["numpy", "None"]
+
+
+# ---------------------------------------------------------------------------
+# The packed layouts: one table (hexdoor_env/fastpath_layouts.py) for C and Python
+# ---------------------------------------------------------------------------
+def test_the_header_is_what_the_layout_table_generates() -> None:
+    # _fastpath.c includes the committed header; an edit to the table without
+    # `python scripts/generate_fastpath_layouts.py --write` (or to the header by hand) fails here.
+    assert layouts.HEADER.read_text() == layouts.header_text(), (
+        "hexdoor_env/_fastpath_layouts.h is out of date: run scripts/generate_fastpath_layouts.py --write"
+    )
+    assert layouts.main(["--check"]) == 0
+    assert f'"{layouts.DIGEST}"' in layouts.HEADER.read_text()
+    assert '#include "_fastpath_layouts.h"' in (layouts.HEADER.parent / "_fastpath.c").read_text()
+    assert layouts.LEGS == NUM_LEGS
+
+
+def test_the_generator_script_checks_and_writes_the_header(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    script = layouts.HEADER.parents[1] / "scripts" / "generate_fastpath_layouts.py"
+    out = subprocess.run([sys.executable, str(script), "--check"], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    stale = tmp_path / "_fastpath_layouts.h"
+    stale.write_text(layouts.header_text().replace("LD_HI = 90", "LD_HI = 91"))
+    monkeypatch.setattr(layouts, "HEADER", stale)
+    assert layouts.main(["--check"]) == 1
+    assert layouts.main(["--write"]) == 0
+    assert stale.read_text() == layouts.header_text()
+    assert layouts.main(["--check"]) == 0
+
+
+def test_the_header_keeps_the_offsets_the_kernels_were_written_for() -> None:
+    assert layouts.LEG_DATA.offset("LD_HI") == 90
+    assert layouts.LEG_DATA.length() == 117
+    assert layouts.WARM_CONSTANTS.length() == 15
+    assert layouts.GROUND_FIT_THREE.offset("GF_GROUND") == 17
+    assert layouts.GROUND_FIT_THREE.length() == 26
+    assert layouts.GROUND_FIT_MANY.offset("GF_CENTRED") == 4
+    assert layouts.GROUND_FIT_MANY.length(5) == 19
+
+
+def test_each_packed_array_has_its_layouts_length() -> None:
+    data = _leg_data(DEFAULT_GEOMETRY)
+    assert data.packed.dtype == np.float64
+    assert data.packed.shape == (layouts.LEG_DATA.length(),)
+    estimator = kin.StanceEstimator()
+    assert estimator._packed.shape == (layouts.WARM_CONSTANTS.length(),)
+    feet = DEFAULT_GEOMETRY.home_feet_rcs
+    for legs in [(1, 3, 5), (1, 2, 4, 5), (1, 2, 3, 4, 6), (1, 2, 3, 4, 5, 6)]:
+        fit = _GroundFit(feet[[leg - 1 for leg in legs]])
+        layout = layouts.GROUND_FIT_THREE if len(legs) == 3 else layouts.GROUND_FIT_MANY
+        assert fit.packed.shape == (layout.length(len(legs)),)
+        assert fit.packed[layout.offset("GF_N")] == len(legs)
+
+
+def test_layout_pack_takes_every_field_at_its_size() -> None:
+    values = {field.name: [0.0] * field.size for field in layouts.GROUND_FIT_THREE.fields}
+    packed = layouts.GROUND_FIT_THREE.pack({**values, "GF_D": 2.5})
+    assert packed[layouts.GROUND_FIT_THREE.offset("GF_D")] == 2.5
+    with pytest.raises(ValueError, match="missing"):
+        layouts.GROUND_FIT_THREE.pack({k: v for k, v in values.items() if k != "GF_SIGN"})
+    with pytest.raises(ValueError, match="GF_EX needs 3 values"):
+        layouts.GROUND_FIT_THREE.pack({**values, "GF_EX": [0.0, 0.0]})
+    with pytest.raises(ValueError, match="per-foot"):
+        layouts.GROUND_FIT_MANY.pack({"GF_N": 4.0, "GF_CENTROID": [0.0] * 3, "GF_CENTRED": [0.0] * 12})
+
+
+@needs_kernels
+def test_a_module_built_from_another_table_is_not_used(monkeypatch: pytest.MonkeyPatch) -> None:
+    assert KERNELS is not None
+    assert KERNELS.LAYOUTS_DIGEST == layouts.DIGEST  # the module was built from this table
+    monkeypatch.setattr(layouts, "DIGEST", "another table")
+    with pytest.warns(RuntimeWarning, match="another layout table"):
+        assert fastpath._load() is None
 
 
 # ---------------------------------------------------------------------------

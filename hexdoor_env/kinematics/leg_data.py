@@ -1,8 +1,8 @@
 """Shared pieces of the kinematics: array types, :class:`KinematicsError` and the per-geometry constants.
 
 :func:`_leg_data` turns a :class:`~hexdoor_env.geometry.RobotGeometry` into the :class:`_LegData`
-that every solver of this package reads (cached by identity), including the packed layout the C
-kernels (``_fastpath.c``) take.
+that every solver of this package reads (cached by identity), including the packed array the C
+kernels (``_fastpath.c``) take, in the layout of :mod:`hexdoor_env.fastpath_layouts`.
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from hexdoor_env import fastpath_layouts
 from hexdoor_env.geometry import NUM_LEGS, RobotGeometry
 
 FloatArray = NDArray[np.float64]
@@ -50,17 +51,28 @@ class _LegData:
 
     @functools.cached_property
     def packed(self) -> FloatArray:
-        """``rot``, ``trans``, ``lo``, ``hi`` and the scalars in the layout of ``_fastpath.c`` (``LD_*``)."""
+        """``rot``, ``trans``, ``lo``, ``hi`` and the scalars for the C kernel ``ik_batch``.
+
+        The layout is :data:`~hexdoor_env.fastpath_layouts.LEG_DATA`, the one table from which
+        the C side's ``LD_*`` offsets are generated, so the two cannot drift apart.
+        """
         k = self.k
-        scalars = (k.s, k.h_u, k.h_s, k.dd, k.minus_2du, k.const, k.cos_limit, k.sin_limit, k.tiny)
-        return np.concatenate(
-            [
-                self.rot.ravel(),
-                self.trans.ravel(),
-                np.broadcast_to(self.lo, (NUM_LEGS, 3)).ravel(),
-                np.broadcast_to(self.hi, (NUM_LEGS, 3)).ravel(),
-                np.array([float(v) for v in scalars]),
-            ]
+        return fastpath_layouts.LEG_DATA.pack(
+            {
+                "LD_ROT": self.rot,
+                "LD_TRANS": self.trans,
+                "LD_LO": np.broadcast_to(self.lo, (NUM_LEGS, 3)),
+                "LD_HI": np.broadcast_to(self.hi, (NUM_LEGS, 3)),
+                "LD_S": k.s,
+                "LD_H_U": k.h_u,
+                "LD_H_S": k.h_s,
+                "LD_DD": k.dd,
+                "LD_MINUS_2DU": k.minus_2du,
+                "LD_CONST": k.const,
+                "LD_COS_LIMIT": k.cos_limit,
+                "LD_SIN_LIMIT": k.sin_limit,
+                "LD_TINY": k.tiny,
+            }
         )
 
 

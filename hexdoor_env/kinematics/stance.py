@@ -18,6 +18,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from hexdoor_env.fastpath_layouts import GROUND_FIT_MANY, GROUND_FIT_THREE
 from hexdoor_env.geometry import DEFAULT_GEOMETRY, NUM_LEGS, RobotGeometry
 from hexdoor_env.kinematics.fk import _fk_rows
 from hexdoor_env.kinematics.input_checks import _as_lengths, _as_previous
@@ -272,13 +273,32 @@ class _GroundFit:
             cx, cy, cz = _mean_point(self.ground)
             self.centroid = (cx, cy, cz)
             self.centred = [(x - cx, y - cy, z - cz) for x, y, z in self.ground]
-            packed = [float(self.n), *self.centroid, *(v for p in self.centred for v in p)]
+            #: The fit for ``_fastpath.c``, in the layout its ``GF_*`` offsets are generated from
+            #: (:mod:`hexdoor_env.fastpath_layouts`).
+            self.packed = GROUND_FIT_MANY.pack(
+                {
+                    "GF_N": float(self.n),
+                    "GF_CENTROID": self.centroid,
+                    "GF_CENTRED": [v for p in self.centred for v in p],
+                },
+                feet=self.n,
+            )
         else:
             self.frame = f = _trilateration_frame(self.ground)
-            packed = [3.0, *f.p1, *f.ex, *f.ey, *f.ez, f.d, f.i, f.j, f.sign]
-            packed += [v for p in self.ground for v in p]
-        #: The fit in the layout of ``_fastpath.c`` (its ``GF_*`` offsets).
-        self.packed = np.array(packed)
+            self.packed = GROUND_FIT_THREE.pack(
+                {
+                    "GF_N": 3.0,
+                    "GF_P1": f.p1,
+                    "GF_EX": f.ex,
+                    "GF_EY": f.ey,
+                    "GF_EZ": f.ez,
+                    "GF_D": f.d,
+                    "GF_I": f.i,
+                    "GF_J": f.j,
+                    "GF_SIGN": f.sign,
+                    "GF_GROUND": [v for p in self.ground for v in p],
+                }
+            )
 
     def solve(self, body_pts: list[Vec3], guess: Mat3 | None = None) -> tuple[Mat3, Vec3]:
         """``^G_R R`` and ``^G O_R`` from the feet in the body frame (in the order of ``ground``).

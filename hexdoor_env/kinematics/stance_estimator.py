@@ -15,7 +15,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from hexdoor_env import fastpath
+from hexdoor_env import fastpath, fastpath_layouts
 from hexdoor_env.geometry import DEFAULT_GEOMETRY, NUM_LEGS, RobotGeometry
 from hexdoor_env.kinematics.fk import _fk_rows
 from hexdoor_env.kinematics.input_checks import _as_lengths
@@ -167,26 +167,26 @@ class StanceEstimator:
         self._data = _leg_data(geometry)
         self._k = _warm_constants(self._data)
         k = self._k
-        #: The constants of the warm solve and the rotation fits for ``_fastpath.c`` (``WC_*``).
-        self._packed = np.array(
-            [
-                k.s,
-                k.h_s,
-                k.h_s2,
-                k.half_const,
-                k.a_per_rho,
-                k.inv_dd,
-                k.quarter_inv_du,
-                k.c_min,
-                k.residual_tol,
-                _WARM_MAX_STEPS,
-                _WARM_MIN_STEPS,
-                _WARM_STEP_TOL,
-                _ROTATION_MAX_STEPS,
-                _ROTATION_STEP_TOL,
-                _POLAR_MIN_DET,
-            ],
-            dtype=np.float64,
+        #: The constants of the warm solve and the rotation fits for ``_fastpath.c``, in the layout
+        #: :data:`~hexdoor_env.fastpath_layouts.WARM_CONSTANTS` (the table its ``WC_*`` come from).
+        self._packed = fastpath_layouts.WARM_CONSTANTS.pack(
+            {
+                "WC_S": k.s,
+                "WC_H_S": k.h_s,
+                "WC_H_S2": k.h_s2,
+                "WC_HALF_CONST": k.half_const,
+                "WC_A_PER_RHO": k.a_per_rho,
+                "WC_INV_DD": k.inv_dd,
+                "WC_QUARTER_INV_DU": k.quarter_inv_du,
+                "WC_C_MIN": k.c_min,
+                "WC_RESIDUAL_TOL": k.residual_tol,
+                "WC_MAX_STEPS": _WARM_MAX_STEPS,
+                "WC_MIN_STEPS": _WARM_MIN_STEPS,
+                "WC_STEP_TOL": _WARM_STEP_TOL,
+                "WC_ROT_MAX_STEPS": _ROTATION_MAX_STEPS,
+                "WC_ROT_STEP_TOL": _ROTATION_STEP_TOL,
+                "WC_POLAR_MIN_DET": _POLAR_MIN_DET,
+            }
         )
         self._stances: dict[tuple[int, ...], _Stance] = {}
         self._fit_key: tuple[tuple[int, ...], bytes] | None = None
