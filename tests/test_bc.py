@@ -160,7 +160,7 @@ def test_init_from_bc_runs_ppo_with_the_critic_warmup(bc_run, tmp_path):
     for name in ("config.yml", "command.txt", "best_model.zip", "final/model.zip", "final/vecnormalize.pkl"):
         assert (run / name).is_file(), name
     config = yaml.safe_load((run / "config.yml").read_text())
-    assert config["init"] == {"model": str(bc_run.model_path), "critic_warmup": 256}
+    assert config["init"] == {"model": str(bc_run.model_path), "critic_warmup": 256, "std": None}
     bc = PPO.load(str(bc_run.model_path), device="cpu")
     tuned = PPO.load(str(run / "final" / "model.zip"), device="cpu")
     bc_actor = dict(actor_parameters(bc))
@@ -169,6 +169,30 @@ def test_init_from_bc_runs_ppo_with_the_critic_warmup(bc_run, tmp_path):
     bc_params = dict(bc.policy.named_parameters())
     critic = [name for name in tuned_params if name not in bc_actor]
     assert critic and any(not torch.equal(bc_params[n], tuned_params[n]) for n in critic)
+
+
+def test_init_std_widens_the_clone_s_action_std(bc_run, tmp_path):
+    import math
+
+    import torch
+    from stable_baselines3 import PPO
+
+    from train.trainer import train
+
+    # The actor frozen over both rollouts: the std ends where --init-std put it, the mean as BC left it.
+    result = train(_train_config(tmp_path, bc_run.run_dir, critic_warmup=256, init_std=0.05))
+    bc = PPO.load(str(bc_run.model_path), device="cpu")
+    tuned = PPO.load(str(result.run_dir / "final" / "model.zip"), device="cpu")
+    assert torch.allclose(tuned.policy.log_std, torch.full((6,), math.log(0.05)), rtol=0, atol=1e-7)
+    assert not torch.allclose(bc.policy.log_std, tuned.policy.log_std)
+    bc_mean = dict(bc.policy.action_net.named_parameters())
+    assert all(torch.equal(p, bc_mean[n]) for n, p in tuned.policy.action_net.named_parameters())
+    config = yaml.safe_load((result.run_dir / "config.yml").read_text())
+    assert config["init"]["std"] == 0.05
+    with pytest.raises(ValueError, match=r"--init-std 0\.0 must be in \(0, 1\]"):
+        train(_train_config(tmp_path, bc_run.run_dir, init_std=0.0))
+    with pytest.raises(ValueError, match="--init-std needs --init"):
+        train(_train_config(tmp_path, None, init_std=0.05))
 
 
 def test_bc_of_a_decision_level_search_clones_its_discrete_moves(tmp_path):

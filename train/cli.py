@@ -68,6 +68,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="with --init: freeze the actor for the updates on the first STEPS env steps while the "
         "critic fits the initial policy's returns (default: 0, a plain fine-tune)",
     )
+    p.add_argument(
+        "--init-std",
+        type=float,
+        default=None,
+        metavar="STD",
+        help="with --init, a PPO model of a Box action: set its action std to STD (a cloned std can be "
+        "too narrow for PPO's updates: docs/learning.md; default: keep the model's)",
+    )
     p.add_argument("--log-folder", type=Path, default=Path("logs"), help="root of the run folders")
     p.add_argument("--eval-freq", type=int, default=25_000, help="env steps between evals (0: end only)")
     p.add_argument("--eval-episodes", type=int, default=5, help="episodes per evaluation")
@@ -128,6 +136,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             resume=args.resume,
             init=args.init,
             critic_warmup=args.critic_warmup,
+            init_std=args.init_std,
             hyperparams=parse_assignments(args.hyperparams),
             env_kwargs=parse_assignments(args.env_kwargs),
             max_episode_steps=args.max_episode_steps,

@@ -25,6 +25,8 @@ rollouts: ``n_steps x n_envs`` steps each).  For PPO the actor is everything but
 
 from __future__ import annotations
 
+import math
+
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -52,13 +54,18 @@ def resolve_init(config: Any) -> Path | None:
     """
     init = getattr(config, "init", None)
     warmup = int(getattr(config, "critic_warmup", 0) or 0)
+    std = getattr(config, "init_std", None)
     if warmup < 0:
         raise ValueError(f"critic_warmup={warmup} must be >= 0")
+    if std is not None and not (math.isfinite(std) and 0.0 < std <= 1.0):
+        raise ValueError(f"--init-std {std!r} must be in (0, 1] (action units)")
     if init is None:
         if warmup:
             raise ValueError(
                 "--critic-warmup needs --init (it keeps an initial policy while the critic fits)"
             )
+        if std is not None:
+            raise ValueError("--init-std needs --init (it sets the loaded policy's action std)")
         return None
     if getattr(config, "resume", None) is not None:
         raise ValueError(
@@ -85,6 +92,29 @@ def _same_space(a: Any, b: Any) -> bool:
         return bool(a == b)
     except Exception:  # spaces of different kinds may not compare
         return False
+
+
+def set_action_std(model: Any, std: float) -> None:
+    """Set the Gaussian action std of a PPO policy to ``std`` in every component.
+
+    A behaviour clone's std is the spread of its residuals (0.009 for the 50 Hz clone of
+    ``docs/learning.md``); PPO's clipped ratio does not bound the step of a policy that narrow
+    (its first actor updates reached an approximate KL of 93-220), so a fine-tune may start from
+    a wider one.
+
+    Raises:
+        ValueError: a policy without a state-independent ``log_std`` (a discrete action, SAC).
+    """
+    import torch
+
+    log_std = getattr(model.policy, "log_std", None)
+    if not isinstance(log_std, torch.nn.Parameter):
+        raise ValueError(
+            f"--init-std needs a PPO policy of a Box action (a log_std parameter); "
+            f"{type(model).__name__}'s {type(model.policy).__name__} acting in {model.action_space} has none"
+        )
+    with torch.no_grad():
+        log_std.fill_(math.log(std))
 
 
 def load_init_weights(model: Any, init_zip: Path, env_id: str) -> None:

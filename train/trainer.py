@@ -291,6 +291,7 @@ class TrainConfig:
     # --init: a new run from a saved model's policy weights and VecNormalize statistics (train/finetune.py)
     init: Path | None = None
     critic_warmup: int = 0  # with init: env steps of updates with the actor frozen (0: plain fine-tune)
+    init_std: float | None = None  # with init: the action std to start from (None: the model's own)
     hyperparams: dict[str, Any] = field(default_factory=dict)
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     max_episode_steps: int | None = None  # None: as registered (or the yml's)
@@ -539,7 +540,9 @@ def _plan(config: TrainConfig) -> _Plan:
         residual=residual,
         resume=resume,
         frame_stack=frame_stack,
-        init=_finetune().resolve_init(config) if config.init is not None or config.critic_warmup else None,
+        init=_finetune().resolve_init(config)
+        if config.init is not None or config.critic_warmup or config.init_std is not None
+        else None,
         curriculum=parse_curriculum(entry.get("curriculum")),
     )
 
@@ -560,7 +563,9 @@ def _write_run_files(run_dir: Path, config: TrainConfig, plan: _Plan, tb_note: s
         "curriculum": plan.curriculum,
         "residual": {"enabled": True, **plan.residual} if plan.residual else None,
         "resumed_from": str(plan.resume) if plan.resume else None,
-        "init": {"model": str(plan.init), "critic_warmup": config.critic_warmup} if plan.init else None,
+        "init": {"model": str(plan.init), "critic_warmup": config.critic_warmup, "std": config.init_std}
+        if plan.init
+        else None,
         "eval": {"freq": config.eval_freq, "episodes": config.eval_episodes},
         "checkpoints": {"freq": config.save_freq, "replay_buffer": config.save_replay_buffer},
         "vec_env": config.vec_env,
@@ -675,6 +680,8 @@ def _build_model(config: TrainConfig, plan: _Plan, train_env: Any) -> Any:
         )
         if plan.init is not None:  # its policy weights into the fresh algorithm (train/finetune.py)
             _finetune().load_init_weights(model, plan.init, config.env_id)
+            if config.init_std is not None:
+                _finetune().set_action_std(model, config.init_std)
         return model
     # The saved model keeps its own hyperparameters (as zoo's --trained-agent).
     model = algo_cls.load(str(plan.resume), env=train_env, device=config.device)
