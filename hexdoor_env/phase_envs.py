@@ -91,6 +91,39 @@ _Z_WORLD = np.array([0.0, 0.0, 1.0])
 # Handle-turning pose (the paper's point G): pure geometry on ground-truth positions
 # ---------------------------------------------------------------------------
 @dataclass(frozen=True)
+class HandleSizes:
+    """The lever handle's sizes the success predicate needs (m), the scene's constants by default.
+
+    Attributes:
+        neck_length: door face to the lever's axis.
+        neck_radius: the neck's radius.
+        lever_length: handle axis to the lever's end.
+        lever_radius: the lever's radius.
+    """
+
+    neck_length: float = HANDLE_NECK_LENGTH
+    neck_radius: float = HANDLE_NECK_RADIUS
+    lever_length: float = HANDLE_LEVER_LENGTH
+    lever_radius: float = HANDLE_LEVER_RADIUS
+
+    @classmethod
+    def of(cls, model: mujoco.MjModel) -> HandleSizes:
+        """The sizes of the handle compiled into ``model`` (``Scenario.handle_lever_length`` ...).
+
+        ``neck_length`` from the ``handle_axis`` site, ``neck_radius`` and ``lever_radius`` from
+        the capsules' radii, ``lever_length`` from the lever capsule's length (the handle axis to
+        the centre of its rounded end).
+        """
+        lever = model.geom(C.HANDLE_LEVER_GEOM).id
+        return cls(
+            neck_length=abs(float(model.site_pos[model.site(C.HANDLE_AXIS_SITE).id, 1])),
+            neck_radius=float(model.geom_size[model.geom(C.HANDLE_NECK_GEOM).id, 0]),
+            lever_length=2.0 * float(model.geom_size[lever, 1]),
+            lever_radius=float(model.geom_size[lever, 0]),
+        )
+
+
+@dataclass(frozen=True)
 class HandleFrame:
     """The lever handle in the MuJoCo world (ground truth), as the success predicate needs it.
 
@@ -100,13 +133,7 @@ class HandleFrame:
         out: unit vector from the door face towards the robot, along the neck.
         lever: unit vector along the lever, from the axis to its free end.
         up: unit vector normal to the lever in the door plane, upwards (tilts as the handle turns).
-        neck_length: door face to the lever's axis (m).
-        neck_radius: the neck's radius (m).
-        lever_length: handle axis to the lever's end (m).
-        lever_radius: the lever's radius (m).
-
-    The sizes default to the scene's constants; :func:`handle_frame` reads them from the model,
-    so that the predicate follows the scenario's handle (``Scenario.handle_lever_length`` ...).
+        sizes: the handle's sizes; :func:`handle_frame` gives the model's (:meth:`HandleSizes.of`).
     """
 
     face_point: FloatArray
@@ -114,42 +141,26 @@ class HandleFrame:
     out: FloatArray
     lever: FloatArray
     up: FloatArray
-    neck_length: float = HANDLE_NECK_LENGTH
-    neck_radius: float = HANDLE_NECK_RADIUS
-    lever_length: float = HANDLE_LEVER_LENGTH
-    lever_radius: float = HANDLE_LEVER_RADIUS
+    sizes: HandleSizes = HandleSizes()
 
 
 @dataclass(frozen=True)
 class HandleIds:
-    """Ids of the handle's elements in one compiled model (looked up once by name), and its sizes.
-
-    The sizes (m) are read from the model: ``neck_length`` from the ``handle_axis`` site,
-    ``neck_radius`` and ``lever_radius`` from the capsules' radii, ``lever_length`` from the
-    lever capsule's length (the handle axis to the centre of its rounded end).
-    """
+    """Ids of the handle's elements in one compiled model (looked up once by name), and its sizes."""
 
     body: int
     axis_site: int
     lever_geom: int
-    neck_length: float = HANDLE_NECK_LENGTH
-    neck_radius: float = HANDLE_NECK_RADIUS
-    lever_length: float = HANDLE_LEVER_LENGTH
-    lever_radius: float = HANDLE_LEVER_RADIUS
+    sizes: HandleSizes = HandleSizes()
 
     @classmethod
     def of(cls, model: mujoco.MjModel) -> HandleIds:
         """Look the ids and the sizes up in ``model``."""
-        axis_site = model.site(C.HANDLE_AXIS_SITE).id
-        lever = model.geom(C.HANDLE_LEVER_GEOM).id
         return cls(
             body=model.body(C.HANDLE_BODY).id,
-            axis_site=axis_site,
-            lever_geom=lever,
-            neck_length=abs(float(model.site_pos[axis_site, 1])),
-            neck_radius=float(model.geom_size[model.geom(C.HANDLE_NECK_GEOM).id, 0]),
-            lever_length=2.0 * float(model.geom_size[lever, 1]),
-            lever_radius=float(model.geom_size[lever, 0]),
+            axis_site=model.site(C.HANDLE_AXIS_SITE).id,
+            lever_geom=model.geom(C.HANDLE_LEVER_GEOM).id,
+            sizes=HandleSizes.of(model),
         )
 
 
@@ -180,10 +191,7 @@ def handle_frame(model: mujoco.MjModel, data: mujoco.MjData, ids: HandleIds | No
         out=out,
         lever=lever,
         up=up,
-        neck_length=ids.neck_length,
-        neck_radius=ids.neck_radius,
-        lever_length=ids.lever_length,
-        lever_radius=ids.lever_radius,
+        sizes=ids.sizes,
     )
 
 
@@ -237,12 +245,13 @@ def handle_turning_pose(
     rel = rod_top - frame.axis_point
     along = float(rel @ frame.lever)
     height = float(rel @ frame.up)
-    rest = frame.lever_radius + r
+    size = frame.sizes
+    rest = size.lever_radius + r
     at_lever_height = rod_top - rest * tool_up
     depth = float((at_lever_height - frame.face_point) @ frame.out)
     upright = float(tool_up @ frame.up) >= math.cos(math.radians(tol.tilt_deg))
-    in_gap = r - tol.depth <= depth <= frame.neck_length - frame.lever_radius - r + tol.depth
-    on_lever = frame.neck_radius + r - tol.lateral <= along <= frame.lever_length - r
+    in_gap = r - tol.depth <= depth <= size.neck_length - size.lever_radius - r + tol.depth
+    on_lever = size.neck_radius + r - tol.lateral <= along <= size.lever_length - r
     resting = rest - tol.height_below <= height <= rest + tol.height_above
     return bool(upright and in_gap and on_lever and resting)
 
@@ -259,12 +268,13 @@ def handle_turning_tip(frame: HandleFrame, geometry: RobotGeometry = DEFAULT_GEO
     lever ``GOAL_ALONG_LEVER`` from the handle axis, the tool upright.
     """
     r = geometry.tool_rod_radius
-    depth = 0.5 * (r + frame.neck_length - frame.lever_radius - r)
+    size = frame.sizes
+    depth = 0.5 * (r + size.neck_length - size.lever_radius - r)
     rod_top = (
         frame.face_point
         + depth * frame.out
         + GOAL_ALONG_LEVER * frame.lever
-        + (frame.lever_radius + r) * frame.up
+        + (size.lever_radius + r) * frame.up
     )
     return rod_top - geometry.tool_drop * frame.up
 

@@ -44,6 +44,7 @@ from numpy.typing import NDArray
 from hexdoor_env.ft_sensor import FTSensorModel
 from hexdoor_env.geometry import DEFAULT_GEOMETRY, RobotGeometry
 from hexdoor_env.scene import (
+    DOOR_GEOMETRY_RANGES,
     HANDLE_BACKSET,
     HANDLE_LEVER_LENGTH,
     HANDLE_LEVER_RADIUS,
@@ -72,6 +73,8 @@ FT_BIAS_FORCE_LIMIT = 20.0  # N, largest allowed |bias| of each force axis
 FT_BIAS_TORQUE_LIMIT = 1.0  # N m, largest allowed |bias| of each torque axis
 FT_TORQUE_NOISE_RATIO = 1.0 / 30.0  # (N m) / N, torque noise std per unit of force noise std
 
+#: The door's and the handle's geometry fields, numeric :class:`DoorParameters` fields all.
+_GEOMETRY_FIELDS = (*DOOR_GEOMETRY_RANGES, "closer_preload")
 #: Fields handed to :func:`hexdoor_env.scene.build_scene`, all of them :class:`DoorParameters` fields.
 _DOOR_FIELDS = (
     "door_width",
@@ -85,13 +88,7 @@ _DOOR_FIELDS = (
     "locked",
     "handle_jammed",
     "floor_friction",
-    "door_thickness",
-    "handle_backset",
-    "handle_lever_length",
-    "handle_neck_radius",
-    "handle_lever_radius",
-    "handle_rose_radius",
-    "closer_preload",
+    *_GEOMETRY_FIELDS,
 )
 #: Numeric door fields whose allowed range is exactly :meth:`DoorParameters.ranges`.
 _DOOR_RANGE_FIELDS = (
@@ -101,13 +98,7 @@ _DOOR_RANGE_FIELDS = (
     "closer_stiffness",
     "closer_damping",
     "hinge_friction",
-    "door_thickness",
-    "handle_backset",
-    "handle_lever_length",
-    "handle_neck_radius",
-    "handle_lever_radius",
-    "handle_rose_radius",
-    "closer_preload",
+    *_GEOMETRY_FIELDS,
 )
 #: Ranges of the fields that do not come from :class:`DoorParameters` (``floor_friction``
 #: is further intersected with the scene's own range so the two cannot disagree).

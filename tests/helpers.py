@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -38,6 +39,30 @@ def push_door_at(physics: HexdoorPhysics, point_world: np.ndarray, force_world: 
     d = physics.data
     d.xfrc_applied[physics.door_id, :3] = force_world
     d.xfrc_applied[physics.door_id, 3:] = np.cross(point_world - d.xipos[physics.door_id], force_world)
+
+
+def door_driver(physics: HexdoorPhysics) -> Callable[[float, float, float], float]:
+    """``run(seconds, push, handle_torque)``: step ``seconds`` (1 ms steps), pushing the leaf along
+    +x with ``push`` N (0: none) at the point of the face where the handle is now, with
+    ``handle_torque`` N m on the handle joint; it returns the widest door angle (rad) met."""
+    data = physics.data
+    axis = data.site_xpos[physics.handle_axis_site_id].copy()
+    push_point = np.array([0.0, axis[1], axis[2]])  # on the leaf face, at the handle
+    handle_dof = physics.model.joint(C.HANDLE_HINGE).dofadr[0]
+
+    def run(seconds: float, push: float, handle_torque: float) -> float:
+        widest = 0.0
+        for _ in range(round(seconds * 1000)):
+            data.xfrc_applied[:] = 0.0
+            if push:
+                push_door_at(physics, push_point, np.array([push, 0.0, 0.0]))
+            data.qfrc_applied[:] = 0.0
+            data.qfrc_applied[handle_dof] = handle_torque
+            mujoco.mj_step(physics.model, data)
+            widest = max(widest, physics.door_angle())
+        return widest
+
+    return run
 
 
 def tiny_guarded_training(

@@ -13,7 +13,7 @@ from hexdoor_env import scene as S
 from hexdoor_env.physics import HexdoorPhysics
 from hexdoor_env.scenario import SUITES, Scenario, ScenarioDistribution, paper_distribution
 from hexdoor_env.scene import DoorParameters, build_scene, scene_xml
-from tests.helpers import push_door_at, standing_physics, warnings_raised
+from tests.helpers import door_driver, standing_physics, warnings_raised
 
 #: The new fields: default (today's scene constant) and the documented range.
 GEOMETRY_FIELDS: dict[str, tuple[float, tuple[float, float]]] = {
@@ -121,22 +121,7 @@ def test_each_end_of_each_range_builds_a_scene_that_changes_and_stands_without_w
 
 def _latch_check(physics: HexdoorPhysics) -> tuple[float, float]:
     """(widest door angle pushed at the handle with the handle free, the same with it turned)."""
-    data = physics.data
-    axis = data.site_xpos[physics.handle_axis_site_id].copy()
-    push_point = np.array([0.0, axis[1], axis[2]])
-    handle_dof = physics.model.joint(C.HANDLE_HINGE).dofadr[0]
-
-    def run(seconds: float, push: float, handle_torque: float) -> float:
-        widest = 0.0
-        for _ in range(round(seconds * 1000)):
-            data.xfrc_applied[:] = 0.0
-            push_door_at(physics, push_point, np.array([push, 0.0, 0.0]))
-            data.qfrc_applied[:] = 0.0
-            data.qfrc_applied[handle_dof] = handle_torque
-            mujoco.mj_step(physics.model, data)
-            widest = max(widest, physics.door_angle())
-        return widest
-
+    run = door_driver(physics)
     return run(1.0, 100.0, 0.0), run(2.5, 60.0, 4.0)
 
 
@@ -212,11 +197,11 @@ def test_the_phase_env_reads_the_handle_from_the_model() -> None:
     from eval.stats import handle_lateral_offset
     from hexdoor_env.phase_envs import HandleIds, handle_axis_y
 
-    ids = HandleIds.of(build_scene(**HANDLE_ENDS[1]))
+    ids = HandleIds.of(build_scene(**HANDLE_ENDS[1])).sizes
     assert (ids.neck_length, ids.neck_radius, ids.lever_length, ids.lever_radius) == pytest.approx(
         (S.HANDLE_NECK_LENGTH, 0.0125, 0.15, 0.0125), abs=1e-12
     )
-    default = HandleIds.of(build_scene())
+    default = HandleIds.of(build_scene()).sizes
     assert (default.neck_length, default.neck_radius, default.lever_length, default.lever_radius) == (
         S.HANDLE_NECK_LENGTH,
         S.HANDLE_NECK_RADIUS,

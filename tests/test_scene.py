@@ -11,7 +11,7 @@ from hexdoor_env import constants as C
 from hexdoor_env.physics import HexdoorPhysics
 from hexdoor_env.ft_sensor import contact_wrench
 from hexdoor_env.scene import DoorParameters, build_scene
-from tests.helpers import push_door_at, settle, standing_physics, warnings_raised
+from tests.helpers import door_driver, push_door_at, settle, standing_physics, warnings_raised
 
 SCENES = [
     {},
@@ -99,22 +99,7 @@ def test_model_has_18_length_actuators_and_12_loop_closures() -> None:
 @pytest.mark.parametrize("side", ["right", "left"])
 def test_latched_door_holds_push_then_opens_with_handle_and_relatches(side: str) -> None:
     physics = standing_physics(handle_side=side)
-    data = physics.data
-    axis = data.site_xpos[physics.handle_axis_site_id].copy()
-    push_point = np.array([0.0, axis[1], axis[2]])  # on the leaf face, at the handle
-    handle_dof = physics.model.joint(C.HANDLE_HINGE).dofadr[0]
-
-    def run(seconds: float, push: float, handle_torque: float) -> float:
-        widest = 0.0
-        for _ in range(round(seconds * 1000)):
-            data.xfrc_applied[:] = 0.0
-            if push:
-                push_door_at(physics, push_point, np.array([push, 0.0, 0.0]))
-            data.qfrc_applied[:] = 0.0
-            data.qfrc_applied[handle_dof] = handle_torque
-            mujoco.mj_step(physics.model, data)
-            widest = max(widest, physics.door_angle())
-        return widest
+    run = door_driver(physics)
 
     assert run(2.0, 100.0, 0.0) < 2e-3  # bolt play only
     assert run(2.5, 60.0, 4.0) > np.deg2rad(60.0)  # handle at its stop: the door opens
@@ -125,7 +110,7 @@ def test_latched_door_holds_push_then_opens_with_handle_and_relatches(side: str)
     assert abs(physics.door_angle()) < 2e-3
     assert abs(physics.bolt_retraction()) < 1e-3  # bolt back out
     assert run(2.0, 100.0, 0.0) < 2e-3  # re-latched
-    assert warnings_raised(data) == {}
+    assert warnings_raised(physics.data) == {}
 
 
 def _push_at_the_handle_with_it_turned(physics: HexdoorPhysics, push: float, steps: int = 2000) -> float:
