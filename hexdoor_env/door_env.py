@@ -182,7 +182,8 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
     gap over 5 mm); ``blocked`` (the policy declared the door blocked with
     :meth:`declare_blocked`, or under ``stop_action`` with the action's stop component).
     ``info["correct_outcome"]`` is true for success on an openable door and for
-    ``blocked`` on one that is locked or whose handle is jammed (``Scenario.openable``).
+    ``blocked`` on one this robot cannot open: locked, with a jammed handle, or with a closer
+    that needs more push than the robot has (``Scenario.openable_by``).
     Truncation comes from
     ``max_episode_steps`` in ``register()`` (15000 steps = 300 s; the expert's times are in
     ``docs/results.md``).
@@ -610,7 +611,7 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
     def _finish_blocked(self) -> tuple[FloatArray, float, bool, bool, dict[str, Any]]:
         self._terminated_reason = "blocked"
         terms = dict.fromkeys(self._reward_names(), 0.0)
-        if not self.scenario.openable:
+        if not self.scenario.openable_by(self.geometry):
             terms["reward_success"] = self.weights["success"]
         obs = self._get_obs(step_peak_force=0.0)
         info = self._get_info(reward_terms=terms, limited=False)
@@ -674,7 +675,7 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
         views = physics.views
         reason = self._terminated_reason
         success = reason == "success"
-        correct = success if self.scenario.openable else (reason == "blocked")
+        correct = success if self.scenario.openable_by(self.geometry) else (reason == "blocked")
         q = physics.root_qpos
         info: dict[str, Any] = {
             "is_success": success,

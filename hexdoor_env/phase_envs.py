@@ -86,6 +86,9 @@ _WALL_GEOMS = ("wall_left", "wall_right", "wall_header")
 _HANDLE_GEOMS = (C.HANDLE_LEVER_GEOM, C.HANDLE_NECK_GEOM, C.HANDLE_ROSE_GEOM)
 _Z_WORLD = np.array([0.0, 0.0, 1.0])
 
+#: Distances ``HexDoorLocateHandleEnv``'s ``reward_goal`` can shape with.
+GOAL_METRICS = ("pose", "lateral")
+
 
 # ---------------------------------------------------------------------------
 # Handle-turning pose (the paper's point G): pure geometry on ground-truth positions
@@ -499,7 +502,11 @@ class HexDoorLocateHandleEnv(_PhaseEnv):
     The reward is the sum of the ``info["reward_*"]`` terms (costs negative), using ground
     truth:
     - ``reward_goal``: ``w_goal`` x decrease of the distance (m) from the tool tip to the
-      nominal turning pose (:func:`handle_turning_tip`) this step (potential-based shaping);
+      nominal turning pose (:func:`handle_turning_tip`) this step (potential-based shaping).
+      With ``goal_metric="lateral"`` the distance is measured along the door only (the
+      horizontal direction in the door plane), so that the term rewards sweeping toward the
+      handle and nothing else: the full distance also rewards moving forward and down, out of
+      the door-lever gap the search sweeps in;
     - ``reward_contact``: ``w_contact`` for each step the tool touches the handle (lever,
       neck or rose), the right part to find;
     - ``reward_force``: ``-w_force`` x (peak tool force this step above ``force_soft``) / ``force_limit``;
@@ -553,6 +560,7 @@ class HexDoorLocateHandleEnv(_PhaseEnv):
     | start_yaw_deg | (0.0, 0.0) | deg, range of the start yaw relative to the door normal |
     | success_hold_steps | 5 | steps the turning pose must hold |
     | w_goal, w_contact, w_force, success_bonus | 10, 0.01, 1, 100 | reward weights |
+    | goal_metric | "pose" | distance of ``reward_goal``: "pose" (3-D) or "lateral" (along the door) |
     | stop_action | False | a 7th action component, the safe stop (as ``HexDoor-v0``) |
     | others | as ``HexDoor-v0`` | scenario_distribution, frame_skip, mass_damper, gait, force_limit, ... |
 
@@ -574,10 +582,14 @@ class HexDoorLocateHandleEnv(_PhaseEnv):
         success_hold_steps: int = 5,
         w_goal: float = 10.0,
         w_contact: float = 0.01,
+        goal_metric: str = "pose",
         scenario_distribution: ScenarioDistribution | None = None,
         frame_skip: int = 20,
         **kwargs: Any,
     ) -> None:
+        if goal_metric not in GOAL_METRICS:
+            raise ValueError(f"goal_metric={goal_metric!r} must be one of {GOAL_METRICS}")
+        self.goal_metric = goal_metric
         base = scenario_distribution or paper_distribution()
         super().__init__(
             scenario_distribution=base,
@@ -593,6 +605,7 @@ class HexDoorLocateHandleEnv(_PhaseEnv):
             success_hold_steps=success_hold_steps,
             w_goal=w_goal,
             w_contact=w_contact,
+            goal_metric=goal_metric,
             scenario_distribution=scenario_distribution,
             frame_skip=frame_skip,
             **kwargs,
@@ -698,7 +711,11 @@ class HexDoorLocateHandleEnv(_PhaseEnv):
 
     def _goal_distance(self) -> float:
         frame, tip, _ = self._handle_state()
-        return float(np.linalg.norm(tip - handle_turning_tip(frame, self.geometry)))
+        offset = tip - handle_turning_tip(frame, self.geometry)
+        if self.goal_metric == "lateral":
+            along = np.cross(_Z_WORLD, frame.out)
+            return float(abs(offset @ along) / np.linalg.norm(along))
+        return float(np.linalg.norm(offset))
 
     @staticmethod
     def _reward_names() -> tuple[str, ...]:

@@ -58,6 +58,7 @@ __all__ = [
     "FT_BIAS_FORCE_LIMIT",
     "FT_BIAS_TORQUE_LIMIT",
     "FT_TORQUE_NOISE_RATIO",
+    "ROBOT_PUSH_FORCE",
     "SUITES",
     "Scenario",
     "ScenarioDistribution",
@@ -72,6 +73,11 @@ __all__ = [
 FT_BIAS_FORCE_LIMIT = 20.0  # N, largest allowed |bias| of each force axis
 FT_BIAS_TORQUE_LIMIT = 1.0  # N m, largest allowed |bias| of each torque axis
 FT_TORQUE_NOISE_RATIO = 1.0 / 30.0  # (N m) / N, torque noise std per unit of force noise std
+#: N, the most push a door may need (:meth:`Scenario.opening_force`) for this robot to open it.
+#: Measured on the `envelope` suite: the doors needing up to 69 N opened; four needing 103-114 N
+#: did not (the walk-through stalled, the legs holding 120-124 N against the leaf).  A door that
+#: needs more is out of the robot's reach, as a locked one is: a safe stop is its correct outcome.
+ROBOT_PUSH_FORCE = 100.0
 
 #: The door's and the handle's geometry fields, numeric :class:`DoorParameters` fields all.
 _GEOMETRY_FIELDS = (*DOOR_GEOMETRY_RANGES, "closer_preload")
@@ -304,11 +310,30 @@ class Scenario:
 
     @property
     def openable(self) -> bool:
-        """Whether the door can be opened: neither locked nor with a jammed handle.
+        """Whether this robot can open the door (the default robot): :meth:`openable_by`."""
+        return self.openable_by(DEFAULT_GEOMETRY)
 
-        A safe stop is the correct outcome where it cannot.
+    def openable_by(self, geometry: RobotGeometry = DEFAULT_GEOMETRY) -> bool:
+        """Whether a robot of ``geometry`` can open the door.
+
+        Not locked, no jammed handle, and a closer the robot can push against:
+        :meth:`opening_force` at most :data:`ROBOT_PUSH_FORCE`.  A safe stop is the correct
+        outcome where it cannot.
         """
-        return not (self.locked or self.handle_jammed)
+        return not (self.locked or self.handle_jammed) and self.opening_force(geometry) <= ROBOT_PUSH_FORCE
+
+    def opening_force(self, geometry: RobotGeometry = DEFAULT_GEOMETRY) -> float:
+        """The least push (N) that holds the leaf open wide enough for the robot to pass.
+
+        The best case for the robot: the leaf open to the smallest angle ``q`` at which a robot
+        as wide as ``geometry.robot_width`` (``W``) passes beside it on the latch side, ``cos q
+        = 1 - W / door_width`` (90 deg for a door narrower than the robot), pushed at its free
+        edge, ``(closer_stiffness * (q + closer_preload) + hinge_friction) / door_width``.
+        """
+        width = self.door_width
+        angle = math.acos(min(1.0, max(0.0, 1.0 - geometry.robot_width / width)))
+        torque = self.closer_stiffness * (angle + self.closer_preload) + self.hinge_friction
+        return torque / width
 
     # -- what the simulation consumes ----------------------------------------
     def door_parameters(self) -> dict[str, Any]:

@@ -136,6 +136,12 @@ class ExpertParams:
     # off centre put handles 0.90-1.23 m from the start (10 of 24 `broad` doors ended
     # handle_not_found at 0.85 m).  At or below ``search_range``: no far pass.
     search_range_far: float = 1.35
+    # m, the reach of an outer pass at the first lift, run after the far pass found nothing: from
+    # ``search_range_far`` out to this, on each side.  From anywhere in front of the widest door
+    # the scenario accepts (2.0 m) its handle is within 1.95 m; 5 of 8 `envelope` doors with
+    # handles 1.5-1.95 m away, which ended handle_not_found at 1.35 m, opened with the outer pass
+    # and the door_lost recovery below.  At or below the far reach: no outer pass.
+    search_range_outer: float = 2.0
     # m, before the far pass leaves the door-lever gap where a sweep ended without a neck, the
     # tool slides back along the door this far (over door it has just swept): a lever whose neck
     # lies just past the sweep's end can have its tip (the model's levers: 13 cm) over the tool,
@@ -203,6 +209,13 @@ class ExpertParams:
     # 150-291 N (one `force_limit`) met 81-96 N with 3 cm (CHANGELOG.md, walk_inset).
     walk_inset: float = 0.03
     walk_margin: float = 0.45  # m, extra forward walk past Eq. (21)'s distance (unknown wall thickness)
+    # The door must yield to the walk-through's push: a body that advances less than
+    # ``door_yield_distance`` towards the door in any ``door_yield_time`` of the walk-through
+    # pushes a leaf it cannot move, and stops (door_too_heavy).  The creep of Eqs (19)-(20) alone
+    # advances 4.8 cm in 4 s.  On an `envelope` door whose closer needed 213 N the body stood
+    # still at 120-124 N for 65 s until a jolt reached 250 N (force_limit).
+    door_yield_time: float = 4.0  # s
+    door_yield_distance: float = 0.01  # m
     phase_timeout: dict[str, float] = field(
         default_factory=lambda: {
             "locate_door": 90.0,
@@ -262,8 +275,18 @@ class ExpertParams:
         )
         far = self.search_range_far
         require(finite(far) and 0.0 <= far <= 2.0, "search_range_far", "m must be in [0, 2] m")
+        outer = self.search_range_outer
+        require(finite(outer) and 0.0 <= outer <= 2.0, "search_range_outer", "m must be in [0, 2] m")
         lift = self.max_walk_lift
         require(finite(lift) and 0.0 <= lift <= 0.2, "max_walk_lift", "m must be in [0, 0.2] m")
+        require(
+            finite(self.door_yield_time) and self.door_yield_time > 0.0, "door_yield_time", "s must be > 0"
+        )
+        require(
+            finite(self.door_yield_distance) and self.door_yield_distance >= 0.0,
+            "door_yield_distance",
+            "m must be >= 0",
+        )
         band_low, band_high = self.handle_band
         require(
             finite(band_low) and finite(band_high) and 0.0 < band_low < band_high,
@@ -798,8 +821,11 @@ class ExpertPolicy:
 
         A pass searches both directions from the aligned start raised by one of
         ``search_lifts``, out to ``search_range``; then a far pass at the first lift searches
-        on from ``search_range`` to ``search_range_far``.  Each pass runs only when the ones
-        before found nothing, with the phase's timeout again.
+        on from ``search_range`` to ``search_range_far``, and an outer pass from there to
+        ``search_range_outer``, each first on the side where the pass before ended.  Each pass
+        runs only when the ones before found nothing, with the phase's timeout again.  A touch
+        that meets nothing (the tool is past the wall's end) ends the search on that side, in
+        this pass and the later ones; when both sides have ended so, ``door_lost``.
         """
         self._set_phase("locate_handle")
         right, up, forward = self._door_axes()
@@ -808,11 +834,16 @@ class ExpertPolicy:
         lifts = p.search_lifts
         right_first, left_first = (1.0, -1.0), (-1.0, 1.0)
         passes = [(lift, 0.0, p.search_range, right_first) for lift in lifts]
-        if p.search_range_far > p.search_range:
-            # Last, at the first lift; left first: the passes before ended on the left.
-            passes.append((lifts[0], p.search_range, p.search_range_far, left_first))
+        reached, last_sides = p.search_range, right_first
+        for reach in (p.search_range_far, p.search_range_outer):
+            if reach > reached:
+                # At the first lift, first on the side where the pass before ended.
+                last_sides = left_first if last_sides == right_first else right_first
+                passes.append((lifts[0], reached, reach, last_sides))
+                reached = reach
         # (side, pass base) where the last sweep ended in the gap without a neck, or None
         self._gap_end: tuple[float, FloatArray] | None = None
+        self._lost_sides: set[float] = set()  # sides where a touch met nothing (no door there)
         for k, (lift, start, reach, sides) in enumerate(passes):
             if k:
                 self._phase_start = self.time
@@ -846,6 +877,8 @@ class ExpertPolicy:
         """
         p = self.params
         for k, side in enumerate(sides):
+            if side in self._lost_sides:
+                continue
             gap_end = self._gap_end
             if far and k == 0 and gap_end is not None and gap_end[0] == side:
                 # The pass before ended in the gap at this side's start: go on from there, moved
@@ -869,7 +902,16 @@ class ExpertPolicy:
                     forward, gap + 0.05, self._pulse(2, 1.0), fast_for=max(0.0, gap - 0.02)
                 )
                 if hit is None:
-                    raise _Stop("door_lost")
+                    # Past the end of what the tool can touch on this side (the wall's end, or an
+                    # opening): this side is searched out, for the later passes too.
+                    self._lost_sides.add(side)
+                    self.estimates["door_lost_sides"] = len(self._lost_sides)
+                    if len(self._lost_sides) == 2:
+                        raise _Stop("door_lost")
+                    yield from self._move_to(
+                        self.position + forward * float((base - self.position) @ forward)
+                    )
+                    break
                 e_prime = hit
                 gap_pos = hit - forward * p.gap_backoff
                 yield from self._move_to(gap_pos)
@@ -1032,6 +1074,7 @@ class ExpertPolicy:
         p = self.params
         right, up, forward = self._door_axes()
         side = self.handle_side
+        self._yield_log: list[tuple[float, float]] = []  # (time, body along ``forward``)
         hold = forward * p.door_hold_speed
         # Walk with the vertical rod's tip above the lever, so the tool sliding along the opening
         # leaf cannot catch the handle near the free edge.
@@ -1058,6 +1101,7 @@ class ExpertPolicy:
         start = self.position
         while float((self.position - start) @ forward) < distance:
             self._check_timeout()
+            self._check_door_yields(forward)
             offset = self.position - start
             lateral = offset - (offset @ forward) * forward
             lateral = lateral - (lateral @ up) * up  # keep the line sideways...
@@ -1067,6 +1111,18 @@ class ExpertPolicy:
             )
             yield self._action(velocity)
         yield from self._hold(10)
+
+    def _check_door_yields(self, forward: FloatArray) -> None:
+        """Stop (``door_too_heavy``) where the body advanced under ``door_yield_distance`` in a window."""
+        p = self.params
+        log = self._yield_log
+        log.append((self.time, float(self.position @ forward)))
+        window_start = self.time - p.door_yield_time
+        # Keep the latest sample at or before the window's start first.
+        while len(log) > 1 and log[1][0] <= window_start:
+            log.pop(0)
+        if log[0][0] <= window_start and log[-1][1] - log[0][1] < p.door_yield_distance:
+            raise _Stop("door_too_heavy")
 
     def _creep_to(self, target: FloatArray, hold: FloatArray) -> Script:
         """Free move in the door plane while creeping forward to keep the tool on the door."""
@@ -1078,6 +1134,7 @@ class ExpertPolicy:
             if np.linalg.norm(error_in_plane) < p.position_tolerance * 2:
                 return
             self._check_timeout()
+            self._check_door_yields(forward)
             velocity = p.position_gain * error_in_plane
             speed = np.linalg.norm(velocity)
             if speed > p.door_side_speed:

@@ -452,6 +452,9 @@ def test_the_turn_and_push_checks_are_range_checked() -> None:
         ("search_lifts", (0.0, 0.1), r"one or more lifts in \[-0.06, 0.06\] m"),
         ("max_walk_lift", 0.3, r"\[0, 0.2\] m"),
         ("search_range_far", 2.5, r"\[0, 2\] m"),
+        ("search_range_outer", 2.5, r"\[0, 2\] m"),
+        ("door_yield_time", 0.0, r"s must be > 0"),
+        ("door_yield_distance", -0.01, r"m must be >= 0"),
         ("gap_exit_slide", 0.3, r"\[0, search_step=0.25\] m"),
     ):
         with pytest.raises(ValueError, match=rf"ExpertParams\.{field}={re.escape(repr(value))} .*{allowed}"):
@@ -486,6 +489,28 @@ def test_a_handle_the_first_pass_misses_is_found_by_a_later_pass_and_opened(
     assert info["peak_tool_force"] < 250.0
 
 
+@pytest.mark.slow
+def test_a_search_past_the_walls_end_turns_to_the_other_side_and_an_outer_pass_finds_the_handle() -> None:
+    # A 1.0 m door with the robot 1.5 m to its left, in front of the wall: the handle is 1.94 m to
+    # the right.  Searching left, the far pass's touch meets nothing past the wall's end (2.5 m
+    # from the door's centre); the left is searched out, and the outer pass (1.35-2.0 m) goes on
+    # on the right alone and finds the handle.
+    scenario = {
+        **NOISELESS,
+        "door_yaw_deg": 0.0,
+        "door_width": 1.0,
+        "lateral_offset": 1.5,
+        "handle_side": "right",
+    }
+    result = run_expert(scenario, max_steps=15000, stop_after_phase="locate_handle")
+    expert = result["expert"]
+    assert expert.stop_reason is None and expert.phase == "open_door"
+    assert expert.estimates["search_passes"] == 4
+    assert expert.estimates["door_lost_sides"] == 1
+    _, handle_err = _errors(result)
+    assert handle_err < 10.0
+
+
 def test_a_rod_caught_behind_a_high_lever_stops_safely_below_the_force_limit() -> None:
     # The handle at 1.063 m: the back-off after touch A catches the rod behind the lever and pulls
     # it (150-190 N for half a second, then 252 N and force_limit without the guard).
@@ -495,6 +520,28 @@ def test_a_rod_caught_behind_a_high_lever_stops_safely_below_the_force_limit() -
     assert expert.stop_reason == "unexpected_contact"
     assert expert.estimates["failed_phase"] == "locate_door"
     assert info["peak_tool_force"] < 250.0
+
+
+def test_a_door_too_heavy_to_push_through_stops_in_the_walk_through_below_the_force_limit() -> None:
+    # The paper's door with a closer that needs 115 N at the free edge to let the robot pass
+    # (Scenario.opening_force): more than the robot has (ROBOT_PUSH_FORCE).  The latch opens
+    # (49 N hold the leaf at rest), the walk-through cannot push the leaf wide, and the expert
+    # stops when the body has not advanced for door_yield_time.
+    scenario = {
+        **NOISELESS,
+        "door_yaw_deg": 0.0,
+        "handle_side": "right",
+        "closer_stiffness": 60.0,
+        "closer_preload": 0.8,
+    }
+    result = run_expert(scenario, max_steps=15000)
+    info, expert = result["info"], result["expert"]
+    assert info["termination"] == "blocked", (info["termination"], expert.stop_reason)
+    assert expert.stop_reason == "door_too_heavy"
+    assert expert.estimates["failed_phase"] == "walk_through"
+    assert info["correct_outcome"]  # beyond the robot's push: the stop is right
+    assert 0.05 < info["door_angle"] < 0.5  # unlatched and pushed a little, not through
+    assert info["peak_tool_force"] < 150.0
 
 
 def test_a_jammed_handle_ends_door_blocked_before_any_push() -> None:

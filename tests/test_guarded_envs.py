@@ -156,6 +156,32 @@ def test_bad_constructor_arguments_name_the_value() -> None:
         gym.make(GUARDED_LOCATE_HANDLE_ID, max_distance=5.0)
 
 
+def test_the_lateral_goal_metric_shapes_sweeps_along_the_door_and_not_moves_toward_it() -> None:
+    """``goal_metric="lateral"``: a press forward earns no shaping; sweeps earn it as the pose metric does."""
+    rewards = {}
+    for metric in ("pose", "lateral"):
+        env = gym.make(GUARDED_LOCATE_HANDLE_ID, w_goal=10.0, goal_metric=metric)
+        _, info = env.reset(seed=NEAR_HANDLE_SEED)
+        assert -0.3 < info["handle_offset"] < 0.0  # the handle 0.21 m to the right
+        terms = []
+        for move in (("forward", 0.1), ("left", 0.2), ("right", 0.1)):
+            _, _, terminated, truncated, info = env.step(_action(*move))
+            assert not (terminated or truncated)
+            terms.append(info["reward_goal"])
+        rewards[metric] = terms
+        env.close()
+    # The touch forward brings the tool 2-3 cm nearer the turning pose (measured 0.23 x 1/10 m)
+    # and leaves its distance along the door within a few mm.
+    assert rewards["pose"][0] > 0.15
+    assert abs(rewards["lateral"][0]) < 0.01
+    # Away from the handle, then toward it: -10 x 0.2 m and +10 x 0.1 m, both metrics alike.
+    for metric in ("pose", "lateral"):
+        assert rewards[metric][1] == pytest.approx(-2.0, abs=0.05)
+        assert rewards[metric][2] == pytest.approx(1.0, abs=0.05)
+    with pytest.raises(ValueError, match="goal_metric='radial'"):
+        gym.make(GUARDED_LOCATE_HANDLE_ID, goal_metric="radial")
+
+
 def test_a_move_is_cut_where_it_would_leave_the_search_box() -> None:
     env = gym.make(GUARDED_LOCATE_HANDLE_ID)
     env.reset(seed=NEAR_HANDLE_SEED)

@@ -14,6 +14,7 @@ import pytest
 from hexdoor_env import DEFAULT_GEOMETRY
 from hexdoor_env.ft_sensor import FTSensorModel
 from hexdoor_env.scenario import (
+    ROBOT_PUSH_FORCE,
     SUITES,
     Scenario,
     ScenarioDistribution,
@@ -167,6 +168,26 @@ def test_a_door_that_is_locked_or_has_a_jammed_handle_cannot_open() -> None:
     assert not Scenario(locked=True).openable
     assert not Scenario(handle_jammed=True).openable
     assert Scenario(handle_jammed=True).door_parameters()["handle_jammed"] is True
+
+
+def test_a_closer_that_needs_more_push_than_the_robot_has_makes_the_door_unopenable() -> None:
+    width = DEFAULT_GEOMETRY.robot_width  # 0.9 m
+    # A 1.8 m door: the robot passes beside a leaf open to acos(1 - 0.9 / 1.8) = 60 deg.
+    door = Scenario(door_width=1.8, closer_stiffness=40.0, closer_preload=0.5, hinge_friction=2.0)
+    expected = (40.0 * (math.acos(1.0 - width / 1.8) + 0.5) + 2.0) / 1.8
+    assert door.opening_force() == pytest.approx(expected)
+    assert door.opening_force() == pytest.approx(35.5, abs=0.1)
+    assert door.openable
+    # Narrower than the robot: the leaf must open 90 deg.
+    narrow = Scenario(door_width=0.98, closer_stiffness=40.0, closer_preload=0.5, hinge_friction=2.0)
+    assert narrow.opening_force() > door.opening_force()
+    heavy = Scenario(door_width=1.8, closer_stiffness=180.0, closer_preload=1.0)
+    assert heavy.opening_force() > ROBOT_PUSH_FORCE
+    assert not heavy.openable and not heavy.openable_by(DEFAULT_GEOMETRY)
+    # Every door of the paper's and the wide suite is within the robot's push.
+    for name in ("paper", "wide"):
+        for seed in range(200):
+            assert SUITES[name].sample(np.random.default_rng(seed)).openable
 
 
 def test_frozen() -> None:
