@@ -138,9 +138,9 @@ class ExpertParams:
     search_range_far: float = 1.35
     # m, the reach of an outer pass at the first lift, run after the far pass found nothing: from
     # ``search_range_far`` out to this, on each side.  From anywhere in front of the widest door
-    # the scenario accepts (2.0 m) its handle is within 1.95 m; 5 of 8 `envelope` doors with
-    # handles 1.5-1.95 m away, which ended handle_not_found at 1.35 m, opened with the outer pass
-    # and the door_lost recovery below.  At or below the far reach: no outer pass.
+    # the scenario accepts (2.0 m) its handle is within 1.95 m.  On `envelope` seeds 0-23 it found
+    # 6 of the 8 handles 1.5-2.24 m away that ended handle_not_found or door_lost before (one
+    # lies beyond 2.0 m, one is high).  At or below the far reach: no outer pass.
     search_range_outer: float = 2.0
     # m, before the far pass leaves the door-lever gap where a sweep ended without a neck, the
     # tool slides back along the door this far (over door it has just swept): a lever whose neck
@@ -820,10 +820,12 @@ class ExpertPolicy:
         """Phase 3 (Eqs 16-17): cycles right, then left, until the handle is felt.
 
         A pass searches both directions from the aligned start raised by one of
-        ``search_lifts``, out to ``search_range``; then a far pass at the first lift searches
-        on from ``search_range`` to ``search_range_far``, and an outer pass from there to
-        ``search_range_outer``, each first on the side where the pass before ended.  Each pass
-        runs only when the ones before found nothing, with the phase's timeout again.  A touch
+        ``search_lifts``, out to ``search_range``; a far pass at the first lift searches on from
+        ``search_range`` to ``search_range_far``, and an outer pass from there to
+        ``search_range_outer``, each first on the side where the pass before ended.  After the
+        first pass, the raised passes come next where a sweep met something with no lever
+        below it (a high lever met side-on), and last otherwise.  Each pass runs only when the
+        ones before found nothing, with the phase's timeout again.  A touch
         that meets nothing (the tool is past the wall's end) ends the search on that side, in
         this pass and the later ones; when both sides have ended so, ``door_lost``.
         """
@@ -833,18 +835,23 @@ class ExpertPolicy:
         p = self.params
         lifts = p.search_lifts
         right_first, left_first = (1.0, -1.0), (-1.0, 1.0)
-        passes = [(lift, 0.0, p.search_range, right_first) for lift in lifts]
+        lifted = [(lift, 0.0, p.search_range, right_first) for lift in lifts[1:]]
+        wider = []
         reached, last_sides = p.search_range, right_first
         for reach in (p.search_range_far, p.search_range_outer):
             if reach > reached:
                 # At the first lift, first on the side where the pass before ended.
                 last_sides = left_first if last_sides == right_first else right_first
-                passes.append((lifts[0], reached, reach, last_sides))
+                wider.append((lifts[0], reached, reach, last_sides))
                 reached = reach
+        passes = [(lifts[0], 0.0, p.search_range, right_first)]
         # (side, pass base) where the last sweep ended in the gap without a neck, or None
         self._gap_end: tuple[float, FloatArray] | None = None
         self._lost_sides: set[float] = set()  # sides where a touch met nothing (no door there)
-        for k, (lift, start, reach, sides) in enumerate(passes):
+        self._side_on_pulse = False  # a sweep met something with no lever below it
+        k = 0
+        while k < len(passes):
+            lift, start, reach, sides = passes[k]
             if k:
                 self._phase_start = self.time
             self.estimates["search_passes"] = k + 1
@@ -854,6 +861,13 @@ class ExpertPolicy:
             )
             if found:
                 return
+            if k == 0:
+                # A pulse with no lever below it is what a lever above the rod's reach gives (met
+                # side-on): the raised passes next.  Without one, the handle is farther away than
+                # the first pass reached, or high and farther: the wider passes first.
+                self.estimates["side_on_pulse"] = self._side_on_pulse
+                passes += lifted + wider if self._side_on_pulse else wider + lifted
+            k += 1
         raise _Stop("handle_not_found")
 
     def _search_pass(
@@ -938,6 +952,7 @@ class ExpertPolicy:
                 g_prime = self.position
                 lever = yield from self._guarded(-up, p.drop_max, self._pulse(1, 1.0))
                 if lever is None:
+                    self._side_on_pulse = True
                     yield from self._move_to(g_prime)
                     travelled += float((f_pos - base) @ (side * right))
                     break  # "the handle is not in this direction"

@@ -469,9 +469,10 @@ def test_the_turn_and_push_checks_are_range_checked() -> None:
         # max_walk_lift (this handle would need 0.15 m).
         ({"handle_height": 1.06}, 2),
         # A 1.8 m door with the robot 0.3 m left of its centre: the right-hand handle is about
-        # 1.1 m to the right, past the 0.85 m either side of the first two passes; the far pass
-        # (0.85-1.35 m, at the first height) finds it.
-        ({"door_width": 1.8, "lateral_offset": 0.3}, 3),
+        # 1.1 m to the right, past the 0.85 m either side of the first pass, which met nothing
+        # with no lever below it; the far pass (0.85-1.35 m, at the first height) comes next,
+        # before the raised pass, and finds it.
+        ({"door_width": 1.8, "lateral_offset": 0.3}, 2),
     ],
     ids=["high-handle-raised-pass", "far-handle-far-pass"],
 )
@@ -484,6 +485,8 @@ def test_a_handle_the_first_pass_misses_is_found_by_a_later_pass_and_opened(
     info, expert = result["info"], result["expert"]
     assert info["termination"] == "success", (info["termination"], expert.stop_reason)
     assert expert.estimates["search_passes"] == passes
+    # The high lever was met side-on in the first pass; the far handle was not met at all.
+    assert expert.estimates["side_on_pulse"] == ("handle_height" in scenario)
     _, handle_err = _errors(result)
     assert handle_err < 10.0
     assert info["peak_tool_force"] < 250.0
@@ -492,9 +495,9 @@ def test_a_handle_the_first_pass_misses_is_found_by_a_later_pass_and_opened(
 @pytest.mark.slow
 def test_a_search_past_the_walls_end_turns_to_the_other_side_and_an_outer_pass_finds_the_handle() -> None:
     # A 1.0 m door with the robot 1.5 m to its left, in front of the wall: the handle is 1.94 m to
-    # the right.  Searching left, the far pass's touch meets nothing past the wall's end (2.5 m
-    # from the door's centre); the left is searched out, and the outer pass (1.35-2.0 m) goes on
-    # on the right alone and finds the handle.
+    # the right.  Searching left, the far pass (the second: the first met nothing) touches
+    # nothing past the wall's end (2.5 m from the door's centre); the left is searched out, and
+    # the outer pass (1.35-2.0 m, the third) goes on on the right alone and finds the handle.
     scenario = {
         **NOISELESS,
         "door_yaw_deg": 0.0,
@@ -505,7 +508,7 @@ def test_a_search_past_the_walls_end_turns_to_the_other_side_and_an_outer_pass_f
     result = run_expert(scenario, max_steps=15000, stop_after_phase="locate_handle")
     expert = result["expert"]
     assert expert.stop_reason is None and expert.phase == "open_door"
-    assert expert.estimates["search_passes"] == 4
+    assert expert.estimates["search_passes"] == 3
     assert expert.estimates["door_lost_sides"] == 1
     _, handle_err = _errors(result)
     assert handle_err < 10.0
