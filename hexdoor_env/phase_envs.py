@@ -713,8 +713,9 @@ class HexDoorLocateHandleEnv(_PhaseEnv):
         frame, tip, _ = self._handle_state()
         offset = tip - handle_turning_tip(frame, self.geometry)
         if self.goal_metric == "lateral":
-            along = np.cross(_Z_WORLD, frame.out)
-            return float(abs(offset @ along) / np.linalg.norm(along))
+            # Along the door: the horizontal normal of the neck (z x out, written out).
+            out_x, out_y = float(frame.out[0]), float(frame.out[1])
+            return abs(out_x * float(offset[1]) - out_y * float(offset[0])) / math.hypot(out_x, out_y)
         return float(np.linalg.norm(offset))
 
     @staticmethod

@@ -31,6 +31,7 @@ machine reads top to bottom like the paper's flow chart.
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Callable, Generator, Mapping
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -844,31 +845,41 @@ class ExpertPolicy:
                 last_sides = left_first if last_sides == right_first else right_first
                 wider.append((lifts[0], reached, reach, last_sides))
                 reached = reach
-        passes = [(lifts[0], 0.0, p.search_range, right_first)]
+        first = (lifts[0], 0.0, p.search_range, right_first)
         # (side, pass base) where the last sweep ended in the gap without a neck, or None
         self._gap_end: tuple[float, FloatArray] | None = None
         self._lost_sides: set[float] = set()  # sides where a touch met nothing (no door there)
         self._side_on_pulse = False  # a sweep met something with no lever below it
-        k = 0
-        while k < len(passes):
-            lift, start, reach, sides = passes[k]
-            if k:
-                self._phase_start = self.time
-            self.estimates["search_passes"] = k + 1
-            base = self.aligned_start + up * lift
-            found = yield from self._search_pass(
+        if (yield from self._run_pass(0, first, right, up, forward)):
+            return
+        # A pulse with no lever below it is what a lever above the rod's reach gives (met
+        # side-on): the raised passes next.  Without one, the handle is farther away than the
+        # first pass reached, or high and farther: the wider passes first.
+        self.estimates["side_on_pulse"] = self._side_on_pulse
+        later = lifted + wider if self._side_on_pulse else wider + lifted
+        for k, search in enumerate(later, start=1):
+            self._phase_start = self.time
+            if (yield from self._run_pass(k, search, right, up, forward)):
+                return
+        raise _Stop("handle_not_found")
+
+    def _run_pass(
+        self,
+        k: int,
+        search: tuple[float, float, float, tuple[float, float]],
+        right: FloatArray,
+        up: FloatArray,
+        forward: FloatArray,
+    ) -> Generator[FloatArray, FloatArray, bool]:
+        """Pass ``k`` (0-based): ``search`` is (lift, start, reach, sides); True once the handle is found."""
+        lift, start, reach, sides = search
+        self.estimates["search_passes"] = k + 1
+        base = self.aligned_start + up * lift
+        return (
+            yield from self._search_pass(
                 base, right, up, forward, start=start, reach=reach, sides=sides, far=start > 0.0
             )
-            if found:
-                return
-            if k == 0:
-                # A pulse with no lever below it is what a lever above the rod's reach gives (met
-                # side-on): the raised passes next.  Without one, the handle is farther away than
-                # the first pass reached, or high and farther: the wider passes first.
-                self.estimates["side_on_pulse"] = self._side_on_pulse
-                passes += lifted + wider if self._side_on_pulse else wider + lifted
-            k += 1
-        raise _Stop("handle_not_found")
+        )
 
     def _search_pass(
         self,
@@ -1089,7 +1100,7 @@ class ExpertPolicy:
         p = self.params
         right, up, forward = self._door_axes()
         side = self.handle_side
-        self._yield_log: list[tuple[float, float]] = []  # (time, body along ``forward``)
+        self._yield_log: deque[tuple[float, float]] = deque()  # (time, body along ``forward``)
         hold = forward * p.door_hold_speed
         # Walk with the vertical rod's tip above the lever, so the tool sliding along the opening
         # leaf cannot catch the handle near the free edge.
@@ -1135,7 +1146,7 @@ class ExpertPolicy:
         window_start = self.time - p.door_yield_time
         # Keep the latest sample at or before the window's start first.
         while len(log) > 1 and log[1][0] <= window_start:
-            log.pop(0)
+            log.popleft()
         if log[0][0] <= window_start and log[-1][1] - log[0][1] < p.door_yield_distance:
             raise _Stop("door_too_heavy")
 
