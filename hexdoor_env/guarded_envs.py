@@ -34,6 +34,7 @@ from hexdoor_env.guarded_moves import (
     ARRIVE_TOLERANCE,
     MOVE_OUTCOMES,
     GuardedMove,
+    PRESS_LIMIT,
     GuardedMoveController,
     MoveResult,
     SearchMemory,
@@ -137,7 +138,9 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
       more than the touch threshold (the expert's rule:
       one step with all feet settled, two steps otherwise and then held still until the feet
       have settled to confirm, or at once above 2.5 times the threshold), or the contact force
-      grows by more than ``guard_force`` over its value at the move's start, in any direction;
+      grows by more than ``guard_force`` over its value at the move's start, in any direction,
+      or is above ``press_limit`` and against the motion (moves that each begin pressed cannot
+      ratchet the force up to ``force_limit``);
       the body then backs off at 1 cm/s until that force is below half the threshold (at most
       1 cm: the tool stays at the contact, lightly) and holds there;
     - ``stalled``: less than 3 mm of progress in 1 s, or ``distance / speed + 5 s`` elapsed;
@@ -211,6 +214,7 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
     | settle_steps | 8 | steps held still after a move |
     | touch_force | 3.5 | N, least pulse threshold (the expert's) |
     | guard_force | 30.0 | N, contact force that ends any move |
+    | press_limit | 100.0 | N, contact force that ends a move pressing into it, from any start |
     | max_distance | 1.6 | m, longest move of the continuous action |
     | search_box | ``SEARCH_BOXES[task]`` | m, (x_lo, x_hi, y_lo, y_hi, z_lo, z_hi) about the start |
     | easy_reversal | 0.0 | share of easy starts that also sweep away from the handle (training) |
@@ -254,6 +258,7 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
         settle_steps: int = 8,
         touch_force: float = 3.5,
         guard_force: float = 30.0,
+        press_limit: float = PRESS_LIMIT,
         max_distance: float = 1.6,
         w_time: float = 0.1,
         horizon_steps: int | None = None,
@@ -273,6 +278,7 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
             settle_steps=settle_steps,
             touch_force=touch_force,
             guard_force=guard_force,
+            press_limit=press_limit,
             max_distance=max_distance,
             w_time=w_time,
             horizon_steps=horizon_steps,
@@ -301,6 +307,8 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
             raise ValueError(f"touch_force={touch_force!r} N must be > 0")
         if not (math.isfinite(guard_force) and guard_force > touch_force):
             raise ValueError(f"guard_force={guard_force!r} N must be > touch_force ({touch_force!r} N)")
+        if not (math.isfinite(press_limit) and press_limit > guard_force):
+            raise ValueError(f"press_limit={press_limit!r} N must be > guard_force ({guard_force!r} N)")
         if not (math.isfinite(max_distance) and _MIN_DISTANCE < max_distance <= 3.0):
             raise ValueError(f"max_distance={max_distance!r} m must be in ({_MIN_DISTANCE}, 3.0] m")
         self.search_box = _checked_box(task, search_box)
@@ -324,6 +332,10 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
         self.settle_steps = int(settle_steps)
         self.touch_force = float(touch_force)
         self.guard_force = float(guard_force)
+        self.press_limit = float(press_limit)
+        if self.press_limit >= self.inner.force_limit:
+            limit = self.inner.force_limit
+            raise ValueError(f"press_limit={press_limit!r} N must be < the inner force_limit ({limit:g} N)")
         self.max_distance = float(max_distance)
         self.w_time = float(w_time)
         self.horizon_steps = horizon
@@ -353,6 +365,7 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
             max_turn_rate=md.max_turn_rate,
             step_dt=float(self.inner.frame_skip * self.inner.controller.dt),
             guard_force=self.guard_force,
+            press_limit=self.press_limit,
             touch_count=self._touch_count if task == "locate_door" else None,
         )
         self.memory = SearchMemory(self.contact_history)

@@ -36,6 +36,7 @@ __all__ = [
     "ARRIVE_TOLERANCE",
     "HOLD_SPEED",
     "MOVE_OUTCOMES",
+    "PRESS_LIMIT",
     "GuardedMove",
     "GuardedMoveController",
     "MoveResult",
@@ -64,6 +65,11 @@ RELEASE_SPEED = 0.01  # m/s, backing off after a pulse until the contact is ligh
 RELEASE_MAX = 0.01  # m, farthest back-off of the release
 RELEASE_STEPS = 75  # most steps (1.5 s) of the release
 MOVE_TIME_MARGIN = 5.0  # s, a move ends stalled after distance / speed + this
+#: N, a contact force above which any move into it ends: the guard above counts from a move's
+#: start, so moves that each begin pressed could otherwise ratchet the force up step by step.
+#: Normal pulses stay under 40 N.  It does not bound the force a move into a rigid wedge meets
+#: within one 20 ms step (docs/learning.md, seed 7028).
+PRESS_LIMIT = 100.0
 
 
 @dataclass(frozen=True)
@@ -116,6 +122,8 @@ class GuardedMoveController:
         max_speed, max_turn_rate: m/s and rad/s of a full-scale action (the mass-damper's scales).
         step_dt: s per 50 Hz step.
         guard_force: N, a contact force this much stronger than at a move's start ends it.
+        press_limit: N, a contact force above this ends a move that presses into it, however
+            strong the force was at the move's start.
         touch_count: the env's count of touch events, for a driver whose pulses must also be
             events of the env's own detector (``locate_door``); None: no such detector.
 
@@ -131,6 +139,7 @@ class GuardedMoveController:
         max_turn_rate: float,
         step_dt: float,
         guard_force: float,
+        press_limit: float = PRESS_LIMIT,
         touch_count: Callable[[], int] | None = None,
     ) -> None:
         self.geometry = geometry
@@ -138,6 +147,7 @@ class GuardedMoveController:
         self.max_turn_rate = float(max_turn_rate)
         self.step_dt = float(step_dt)
         self.guard_force = float(guard_force)
+        self.press_limit = float(press_limit)
         self.touch_count = touch_count
         self.obs: FloatArray = np.zeros(0)
         self.bias = np.zeros(6)
@@ -232,8 +242,12 @@ class GuardedMoveController:
             force = self.force()
             against = -float(force @ d_rcs) - against_at_start
             # A contact force this much stronger than at the start ends the move, whatever its
-            # direction (the force of a contact the move backs away from does not).
-            strong = float(np.linalg.norm(force)) - start_magnitude > self.guard_force
+            # direction (the force of a contact the move backs away from does not); so does one
+            # above the press limit that the move pushes into.
+            magnitude = float(np.linalg.norm(force))
+            strong = magnitude - start_magnitude > self.guard_force or (
+                magnitude > self.press_limit and float(force @ d_rcs) < 0.0
+            )
             pulses = pulses + 1 if against > threshold else 0
             if (
                 strong

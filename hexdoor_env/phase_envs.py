@@ -87,7 +87,7 @@ _HANDLE_GEOMS = (C.HANDLE_LEVER_GEOM, C.HANDLE_NECK_GEOM, C.HANDLE_ROSE_GEOM)
 _Z_WORLD = np.array([0.0, 0.0, 1.0])
 
 #: Distances ``HexDoorLocateHandleEnv``'s ``reward_goal`` can shape with.
-GOAL_METRICS = ("pose", "lateral")
+GOAL_METRICS = ("pose", "lateral", "below")
 
 
 # ---------------------------------------------------------------------------
@@ -506,7 +506,10 @@ class HexDoorLocateHandleEnv(_PhaseEnv):
       With ``goal_metric="lateral"`` the distance is measured along the door only (the
       horizontal direction in the door plane), so that the term rewards sweeping toward the
       handle and nothing else: the full distance also rewards moving forward and down, out of
-      the door-lever gap the search sweeps in;
+      the door-lever gap the search sweeps in. With ``goal_metric="below"`` it is the distance
+      in the plane of the lever plus the depth of the tip below the pose (height above it is
+      free): the search height over the lever costs nothing, a drop beside the lever costs
+      the depth it went below, and a sweep toward the handle pays as with the other metrics;
     - ``reward_contact``: ``w_contact`` for each step the tool touches the handle (lever,
       neck or rose), the right part to find;
     - ``reward_force``: ``-w_force`` x (peak tool force this step above ``force_soft``) / ``force_limit``;
@@ -560,7 +563,7 @@ class HexDoorLocateHandleEnv(_PhaseEnv):
     | start_yaw_deg | (0.0, 0.0) | deg, range of the start yaw relative to the door normal |
     | success_hold_steps | 5 | steps the turning pose must hold |
     | w_goal, w_contact, w_force, success_bonus | 10, 0.01, 1, 100 | reward weights |
-    | goal_metric | "pose" | distance of ``reward_goal``: "pose" (3-D) or "lateral" (along the door) |
+    | goal_metric | "pose" | distance of ``reward_goal``: "pose", "lateral" or "below" (above) |
     | stop_action | False | a 7th action component, the safe stop (as ``HexDoor-v0``) |
     | others | as ``HexDoor-v0`` | scenario_distribution, frame_skip, mass_damper, gait, force_limit, ... |
 
@@ -716,6 +719,11 @@ class HexDoorLocateHandleEnv(_PhaseEnv):
             # Along the door: the horizontal normal of the neck (z x out, written out).
             out_x, out_y = float(frame.out[0]), float(frame.out[1])
             return abs(out_x * float(offset[1]) - out_y * float(offset[0])) / math.hypot(out_x, out_y)
+        if self.goal_metric == "below":
+            # Summed, not in quadrature: a drop costs its depth below the pose however far away
+            # the handle is along the door.
+            up = float(offset @ frame.up)
+            return float(np.linalg.norm(offset - up * frame.up)) + max(0.0, -up)
         return float(np.linalg.norm(offset))
 
     @staticmethod

@@ -123,6 +123,7 @@ class GuardedHybridPolicy(ExpertPolicy):
             max_turn_rate=self.mass_damper.max_turn_rate,
             step_dt=self.step_dt,
             guard_force=float(s["guard_force"]),
+            press_limit=float(s["press_limit"]),
         )
         moves.start(
             self._obs, bias=self._ft_bias, threshold=max(float(s["touch_force"]), self.touch_threshold)

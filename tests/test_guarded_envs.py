@@ -182,6 +182,27 @@ def test_the_lateral_goal_metric_shapes_sweeps_along_the_door_and_not_moves_towa
         gym.make(GUARDED_LOCATE_HANDLE_ID, goal_metric="radial")
 
 
+def test_the_below_goal_metric_makes_a_drop_cost_and_the_search_height_free() -> None:
+    """``goal_metric="below"``: a move up from the start costs nothing, a drop below the turning
+    pose costs its depth (about 10 x 0.12 m measured), and the way back up returns it."""
+    terms = {}
+    for metric in ("pose", "below"):
+        env = gym.make(GUARDED_LOCATE_HANDLE_ID, w_goal=10.0, goal_metric=metric)
+        env.reset(seed=NEAR_HANDLE_SEED)
+        rewards = []
+        for move in (("up", 0.1), ("down", 0.4), ("up", 0.4)):
+            _, _, terminated, truncated, info = env.step(_action(*move))
+            assert not (terminated or truncated)
+            rewards.append(info["reward_goal"])
+        terms[metric] = rewards
+        env.close()
+    up, down, back = terms["below"]
+    assert abs(up) < 0.02 and terms["pose"][0] < -0.2
+    # The pose metric counts the drop in quadrature with the handle's 0.2 m along the door.
+    assert down < -0.8 and abs(terms["pose"][1]) < 0.2
+    assert back == pytest.approx(-down, abs=0.05)
+
+
 def test_a_move_is_cut_where_it_would_leave_the_search_box() -> None:
     env = gym.make(GUARDED_LOCATE_HANDLE_ID)
     env.reset(seed=NEAR_HANDLE_SEED)
