@@ -41,6 +41,8 @@ STRIKE_GEOM = "latch_strike"
 DEADBOLT_GEOM = "deadbolt"
 DEADBOLT_STRIKE_GEOM = "deadbolt_strike"
 DOOR_PLANE_SITE = "door_plane"
+#: Pull doors only: the strip on the latch jamb's far side that the closed leaf rests on.
+DOOR_STOP_GEOM = "door_stop"
 
 # --- keyframes and cameras ---------------------------------------------------
 HOME_KEY = "home"

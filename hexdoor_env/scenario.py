@@ -51,6 +51,7 @@ from hexdoor_env.scene import (
     HANDLE_NECK_RADIUS,
     HANDLE_ROSE_RADIUS,
     LEAF_THICKNESS,
+    OPENINGS,
     DoorParameters,
 )
 
@@ -117,6 +118,7 @@ _OWN_RANGES: dict[str, tuple[float, float]] = {
 }
 _BOOL_FIELDS = ("latch", "locked", "handle_jammed")
 _HANDLE_SIDES = ("left", "right")
+_OPENINGS = OPENINGS
 _BIAS_LEN = 6
 
 Bias = tuple[float, float, float, float, float, float]
@@ -198,6 +200,15 @@ class Scenario:
             angle ``q`` is ``closer_stiffness * (q + closer_preload)``.  The range is the
             scene's (:meth:`hexdoor_env.scene.DoorParameters.ranges`); the expert opened the
             paper door (seed 1000, ``HexDoor-v0``) at both ends of it.
+        opening: ``"push"`` (default) or ``"pull"``, the way the leaf opens.  A push door opens
+            away from the robot (``+x``), hinged at the leaf's far face.  A pull door opens toward
+            the robot (``-x``), hinged at its robot-side face: the leaf, closer, latch bolt and
+            strike are mirrored through the leaf's mid-plane, the handle stays where it is on the
+            robot's side, the closed leaf rests on a door stop on the latch jamb's far side
+            (``door_stop``), and the robot's legs and body collide with the leaf.  Either way the
+            door angle is positive open.  A push door's :meth:`door_parameters` and scene are
+            exactly those of before the field existed.  The layout and its measurements are in
+            ``hexdoor_env/assets/README.md``.  (The expert does not open pull doors yet.)
 
     The handle-height band (``handle_height``) is computed for the default radii; the largest
     radii allowed take 0.5 mm (neck) and 1.5 mm (lever) of its 10 mm margins.  The neck length
@@ -228,8 +239,10 @@ class Scenario:
     handle_lever_radius: float = HANDLE_LEVER_RADIUS
     handle_rose_radius: float = HANDLE_ROSE_RADIUS
     closer_preload: float = 0.35
+    opening: str = "push"
 
     HANDLE_SIDES: ClassVar[tuple[str, str]] = _HANDLE_SIDES
+    OPENINGS: ClassVar[tuple[str, str]] = _OPENINGS
 
     def __post_init__(self) -> None:
         # Normalise numpy scalars, ints and lists so equality and JSON behave.
@@ -304,6 +317,8 @@ class Scenario:
                 raise _out_of_range(name, value, lo, hi)
         if self.handle_side not in _HANDLE_SIDES:
             raise ValueError(f"handle_side={self.handle_side!r} must be one of {_HANDLE_SIDES}")
+        if not isinstance(self.opening, str) or self.opening not in _OPENINGS:
+            raise ValueError(f"opening={self.opening!r} must be one of {_OPENINGS}")
         for i, (value, (lo, hi)) in enumerate(zip(self.ft_bias, self.ft_bias_ranges(), strict=True)):
             if not math.isfinite(value) or not lo <= value <= hi:
                 raise _out_of_range(f"ft_bias[{i}]", value, lo, hi)
@@ -339,9 +354,13 @@ class Scenario:
     def door_parameters(self) -> dict[str, Any]:
         """Keyword arguments for :func:`hexdoor_env.scene.build_scene`.
 
-        Use as ``build_scene(**scenario.door_parameters())``.
+        Use as ``build_scene(**scenario.door_parameters())``.  ``opening`` is among them only for
+        a pull door: a push door's parameters (and so its scene) are those of before the field.
         """
-        return {name: getattr(self, name) for name in _DOOR_FIELDS}
+        out = {name: getattr(self, name) for name in _DOOR_FIELDS}
+        if self.opening != "push":
+            out["opening"] = self.opening
+        return out
 
     def sensor_model(self) -> FTSensorModel:
         """The F/T sensor model: ``ft_noise_std`` on forces, ``ft_noise_std / 30`` on torques, ``ft_bias``."""
@@ -469,6 +488,7 @@ _LATER_GROUPS: tuple[tuple[str, ...], ...] = (
         "handle_rose_radius",
         "closer_preload",
     ),
+    ("opening",),
 )
 _LATER_FIELDS: tuple[str, ...] = tuple(name for group in _LATER_GROUPS for name in group)
 
@@ -572,7 +592,8 @@ class ScenarioDistribution:
         its own slots.  Pinned fields are drawn too and then overridden, so
         pinning one field leaves every other field as the unpinned draw.  Fields
         added after the first release read further calls, one per group (first
-        ``handle_jammed``; then the door and handle geometry and ``closer_preload``),
+        ``handle_jammed``; then the door and handle geometry and ``closer_preload``; then
+        ``opening``),
         each made only when a uniform or choice rule names one of the group's fields,
         so that a distribution without such a rule draws what it drew before they existed.
 

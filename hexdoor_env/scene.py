@@ -10,6 +10,13 @@ robot-side face of the closed door leaf and of the wall is the plane ``x = 0``
 (the door plane); the door opens away from the robot, towards ``+x`` (a push
 door).  ``y = 0`` is the centre of the doorway.
 
+A pull door (``opening="pull"``) is the push door mirrored through the leaf's mid-plane: the
+same leaf and handle, the hinge axis at the robot-side face (``x = 0``, axis flipped) so that it
+opens towards ``-x``, the latch bolt's holding face and its strike on the robot side, and the
+closed leaf resting on ``door_stop`` (the frame's latch-side stop strip on the far side, made
+solid; the hinge limit is a backstop ``PULL_HINGE_BACKSTOP`` beyond it).  The door angle is
+positive open either way.  Layout and measurements: ``hexdoor_env/assets/README.md``.
+
 Closed chains: each UPS chain is a tree of U joint (two hinges) and slide; its
 spherical joint S is a ``connect`` equality between the strut tip and the
 anchor site on the UP rod.  Loop-closure stiffness follows the measured
@@ -17,7 +24,9 @@ settings in ``hexdoor_env/assets/README.md``.
 
 Collision groups (contype / conaffinity bits): floor 1, feet 2, door and wall 4
 (they touch the feet, the deck and the tool, not each other), robot deck and
-tool 8, latch bolts and strikes 16.  Leg struts are visual only.
+tool 8, latch bolts and strikes 16.  Leg struts are visual only, except against a pull door's
+leaf: it carries bit 32 (``PULL_LEAF_BIT``) in its contype, and the legs, skirt and sensor
+housing and the door stop in their conaffinity, since the leaf swings into the robot's space.
 """
 
 from __future__ import annotations
@@ -70,6 +79,15 @@ ROBOT_START_DISTANCE = 0.30  # m, tool tip to door plane in the home keyframe
 # every new door's MjData cost 20 MB and a reset soak's RSS climb (bench/bench_memory.py).
 ARENA_MEMORY = "4M"
 DOOR_CLEARANCE = 0.04  # m, total lateral clearance the robot needs beyond its width and the leaf
+#: The ways a leaf can open (``DoorParameters.opening``): away from the robot, or toward it.
+OPENINGS: tuple[str, str] = ("push", "pull")
+# Pull doors only.  The leaf rests on the door stop (a strip on the latch jamb's far side), not on a
+# joint limit: the hinge range reaches this far below closed as a backstop the stop keeps it from
+# (34 mm at the free edge of the 1.13 m leaf; a 150 N push at the handle moves it < 1 mm).
+PULL_HINGE_BACKSTOP = 0.03  # rad
+# Contact bit of the pull leaf's extra collisions: the leaf carries it in contype, the robot's legs,
+# skirt and sensor housing (visual in a push door) and the door stop in conaffinity.
+PULL_LEAF_BIT = 32
 
 
 @dataclass(frozen=True)
@@ -97,6 +115,9 @@ class DoorParameters:
     locked: bool = False  # a deadbolt: the handle turns but the door stays shut
     handle_jammed: bool = False  # the handle turns no more than HANDLE_JAM_PLAY: the latch holds
     floor_friction: float = 1.0  # sliding friction coefficient feet-floor
+    # "push": the leaf opens away from the robot (+x); "pull": toward it (-x), hinged at the robot-side
+    # face, resting on a door stop on the far side; the robot's legs and body then collide with it.
+    opening: str = "push"
     # Door and handle geometry (the defaults are the module constants of the same name).
     door_thickness: float = LEAF_THICKNESS  # m, leaf thickness
     handle_backset: float = HANDLE_BACKSET  # m, handle axis to the leaf's free edge
@@ -113,6 +134,8 @@ class DoorParameters:
                 raise ValueError(f"{name}={value!r} outside the allowed range [{lo:.4g}, {hi:.4g}]")
         if self.handle_side not in ("left", "right"):
             raise ValueError(f"handle_side={self.handle_side!r} must be 'left' or 'right'")
+        if not isinstance(self.opening, str) or self.opening not in OPENINGS:
+            raise ValueError(f"opening={self.opening!r} must be one of {OPENINGS}")
 
     @staticmethod
     def ranges(geometry: RobotGeometry = DEFAULT_GEOMETRY) -> dict[str, tuple[float, float]]:
@@ -241,7 +264,19 @@ class _SceneWriter:
             self.hinge_y = -(door.door_width / 2 + DOOR_GAP)
             self.door_rot = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
             self.sigma = -1.0
-        self.hinge_pos = np.array([door.door_thickness, self.hinge_y, 0.0])
+        # A push door hinges at the leaf's far face (x = thickness) and opens along +sigma (local y); a
+        # pull door is its mirror through the door's mid-plane: hinged at the robot-side face (x = 0),
+        # opening along -sigma.  open_sign is that sign; the leaf lies on the -open_sign side of the
+        # axis, its robot-side face (the door plane x = 0, where the handle sits) at local y face_y.
+        # Positive hinge angles open the leaf either way.
+        self.pull = door.opening == "pull"
+        self.open_sign = -self.sigma if self.pull else self.sigma
+        if self.pull:
+            self.hinge_pos = np.array([0.0, self.hinge_y, 0.0])
+            self.face_y = 0.0
+        else:
+            self.hinge_pos = np.array([door.door_thickness, self.hinge_y, 0.0])
+            self.face_y = -self.sigma * door.door_thickness
 
     # -- top level ---------------------------------------------------------
     def xml(self) -> str:
@@ -270,10 +305,12 @@ class _SceneWriter:
         return "\n".join(p for p in parts if p)
 
     def defaults(self) -> str:
+        # In a pull door the robot's otherwise visual geoms (legs, skirt, sensor housing) meet the leaf.
+        robot_affinity = PULL_LEAF_BIT if self.pull else 0
         return f"""  <default>
     <default class="robot">
       <joint damping="0.5" armature="0.002"/>
-      <geom contype="0" conaffinity="0" group="2" rgba="0.55 0.57 0.6 1" density="0"/>
+      <geom contype="0" conaffinity="{robot_affinity}" group="2" rgba="0.55 0.57 0.6 1" density="0"/>
       <site group="3" size="0.006"/>
       <default class="strut_cylinder"><geom type="capsule" rgba="0.25 0.3 0.4 1"/></default>
       <default class="strut_rod"><geom type="capsule" rgba="0.8 0.8 0.82 1"/></default>
@@ -345,14 +382,22 @@ class _SceneWriter:
             f' size="{_f([wx, side_len / 2, wall_h / 2])}"/>',
             f'    <geom name="wall_header" class="env" type="box" material="wall"'
             f' pos="{_f([wx, 0.0, open_h + 0.3])}" size="{_f([wx, half_open, 0.3])}"/>',
-            # door stop strips on the far side of the frame (visual; the hinge limit is the stop)
-            f'    <geom name="frame_stop_left" class="env" type="box" contype="0" conaffinity="0" material="wood"'
-            f' pos="{_f([d.door_thickness + 0.01, half_open - 0.01, open_h / 2])}"'
-            f' size="{_f([0.01, 0.012, open_h / 2])}"/>',
-            f'    <geom name="frame_stop_right" class="env" type="box" contype="0" conaffinity="0"'
-            f' material="wood" pos="{_f([d.door_thickness + 0.01, -half_open + 0.01, open_h / 2])}"'
-            f' size="{_f([0.01, 0.012, open_h / 2])}"/>',
         ]
+        # Door stop strips on the far side of the frame.  In a push door both are visual (the hinge
+        # limit is the stop); in a pull door the latch-side one is the door stop the leaf rests on.
+        for name, y_sign in (("frame_stop_left", 1.0), ("frame_stop_right", -1.0)):
+            pos = f'pos="{_f([d.door_thickness + 0.01, y_sign * (half_open - 0.01), open_h / 2])}"'
+            size = f'size="{_f([0.01, 0.012, open_h / 2])}"'
+            if self.pull and y_sign == -self.sigma:  # the latch side
+                lines.append(
+                    f'    <geom name="{C.DOOR_STOP_GEOM}" class="env" type="box" conaffinity="{10 | PULL_LEAF_BIT}"'
+                    f' material="wood" {pos} {size}/>'
+                )
+            else:
+                lines.append(
+                    f'    <geom name="{name}" class="env" type="box" contype="0" conaffinity="0" material="wood"'
+                    f" {pos} {size}/>"
+                )
         lines += self.strikes()
         return "\n".join(lines)
 
@@ -360,8 +405,8 @@ class _SceneWriter:
         return self.hinge_pos + self.door_rot @ np.asarray(p_local, dtype=np.float64)
 
     def strikes(self) -> list[str]:
-        """Keeper of the spring bolt (and of the deadbolt), fixed in the latch-side jamb."""
-        d, s = self.d, self.sigma
+        """Keeper of the spring bolt (and of the deadbolt), fixed in the latch-side jamb, on the opening side."""
+        d, s = self.d, self.open_sign
         edge = DOOR_GAP + d.door_width
         bolt_y = -s * d.door_thickness / 2
         out = []
@@ -506,18 +551,21 @@ class _SceneWriter:
 
     # -- door --------------------------------------------------------------
     def door_body(self) -> str:
-        d, s = self.d, self.sigma
+        d, o = self.d, self.open_sign
         t = d.door_thickness
         w, h = d.door_width, d.door_height
-        leaf_centre = [DOOR_GAP + w / 2, -s * t / 2, FLOOR_GAP + h / 2]
-        handle_pos = [DOOR_GAP + w - d.handle_backset, -s * t, d.handle_height]
+        leaf_centre = [DOOR_GAP + w / 2, -o * t / 2, FLOOR_GAP + h / 2]
+        handle_pos = [DOOR_GAP + w - d.handle_backset, self.face_y, d.handle_height]
+        # A push leaf rests on its lower hinge limit; a pull leaf on the door stop (the limit a backstop).
+        closed_limit = f"{-PULL_HINGE_BACKSTOP:g}" if self.pull else "0"
+        leaf_contype = f' contype="{4 | PULL_LEAF_BIT}"' if self.pull else ""
         lines = [
             f'    <body name="{C.DOOR_BODY}" childclass="env" pos="{_f(self.hinge_pos)}" quat="{_quat(self.door_rot)}">',
-            f'      <joint name="{C.DOOR_HINGE}" type="hinge" axis="0 0 {s:g}" range="0 1.9"'
+            f'      <joint name="{C.DOOR_HINGE}" type="hinge" axis="0 0 {o:g}" range="{closed_limit} 1.9"'
             f' stiffness="{d.closer_stiffness}" springref="{-d.closer_preload}" damping="{d.closer_damping}"'
             f' frictionloss="{d.hinge_friction}" armature="0.1"/>',
             f'      <geom name="{C.DOOR_LEAF_GEOM}" type="box" material="wood" pos="{_f(leaf_centre)}"'
-            f' size="{_f([w / 2, t / 2, h / 2])}" mass="{d.door_mass}"/>',
+            f' size="{_f([w / 2, t / 2, h / 2])}" mass="{d.door_mass}"{leaf_contype}/>',
             f'      <geom name="hinge_barrel" type="cylinder" contype="0" conaffinity="0" material="metal"'
             f' pos="0 0 {FLOOR_GAP + h / 2}" size="0.008 {h / 2 - 0.1:.6g}"/>',
         ]
@@ -528,7 +576,7 @@ class _SceneWriter:
             edge = DOOR_GAP + w
             lines.append(
                 f'      <geom name="{C.DEADBOLT_GEOM}" class="latch" type="box"'
-                f' pos="{_f([edge + 0.002, -s * t / 2, d.handle_height - 0.15])}" size="0.02 0.008 0.012"/>'
+                f' pos="{_f([edge + 0.002, -o * t / 2, d.handle_height - 0.15])}" size="0.02 0.008 0.012"/>'
             )
         lines.append("    </body>")
         return "\n".join(lines)
@@ -555,7 +603,7 @@ class _SceneWriter:
 
     def bolt(self) -> list[str]:
         """Spring bolt: flat face on the opening side, 45 deg bevel on the closing side."""
-        d, s = self.d, self.sigma
+        d, s = self.d, self.open_sign
         e, b, hz = BOLT_PROTRUSION, BOLT_HALF_THICKNESS, BOLT_HALF_HEIGHT
         edge = DOOR_GAP + d.door_width
         back = 0.03
