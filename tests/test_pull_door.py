@@ -179,6 +179,25 @@ def test_the_closer_rests_the_leaf_on_the_stop() -> None:
     assert abs(physics.door_angle()) < 1e-5
 
 
+@pytest.mark.parametrize("thickness", (0.035, 0.054))
+def test_latch_stop_and_handle_work_at_the_ends_of_the_thickness_range(thickness: float) -> None:
+    # The strike and the stop move with the leaf's faces: the strike stays 13-27 mm on the robot's
+    # side of the bolt's mid-plane, the stop on the far face.
+    physics = _pull_physics(robot_back=2.0, door_thickness=thickness)
+    m = physics.model
+    stop = m.geom(C.DOOR_STOP_GEOM)
+    assert stop.pos[0] - stop.size[0] == pytest.approx(thickness)
+    run = door_driver(physics)
+    assert run(1.0, PULL, 0.0) < 2e-3  # latched
+    lowest = 0.0
+    for _ in range(5):
+        run(0.1, 150.0, 0.0)
+        lowest = min(lowest, physics.door_angle())
+    assert lowest > -1e-4  # on the stop
+    assert run(2.5, -60.0, HANDLE_TORQUE) > np.deg2rad(100.0)  # the handle turned: it opens
+    assert warnings_raised(physics.data) == {}
+
+
 # -- (d) the closer shuts a released pull leaf, and it re-latches -----------------------------
 def test_the_closer_returns_a_released_pull_leaf_and_it_relatches() -> None:
     physics = _pull_physics(robot_back=2.0)
