@@ -194,7 +194,7 @@ class HexdoorPhysics:
 
     # -- door --------------------------------------------------------------
     def door_angle(self) -> float:
-        """Door opening angle (rad), 0 closed, positive open (away from the robot)."""
+        """Door opening angle (rad), 0 closed, positive open (away from the robot; toward it if pulled)."""
         return float(self.views.qpos[self.door_qpos])
 
     def handle_angle(self) -> float:
