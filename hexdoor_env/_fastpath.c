@@ -29,7 +29,7 @@
 #include <math.h>
 #include <string.h>
 
-/* The packed layouts (LD_*, WC_*, GF_*), generated from hexdoor_env/fastpath_layouts.py. */
+/* The packed layouts (LD_*, WC_*, SF_*, GF_*), generated from hexdoor_env/fastpath_layouts.py. */
 #include "_fastpath_layouts.h"
 
 #define NUM_LEGS 6
@@ -521,7 +521,7 @@ static int read_floats(PyObject *seq, double *out, Py_ssize_t n) {
  *     -> None | (rotation 9-tuple, omegas list)
  *
  * StanceEstimator.estimate's warm path: ``rows`` the 0-based stance legs (a tuple of ints),
- * ``frames`` their packed LCS frames (12 values each: axes row-major, origin), ``omegas`` the
+ * ``frames`` their packed LCS frames (a row of SF_SIZE values each, SF_*), ``omegas`` the
  * previous call's list (float or None per leg), ``fit`` the packed ground fit, ``guess`` the
  * previous rotation (9-tuple) or None.  Writes the pose into ``out_pose`` and returns the new
  * rotation and omegas, or returns None (nothing written) where the Python would need its
@@ -553,7 +553,7 @@ static PyObject *fp_stance_estimate(PyObject *self, PyObject *const *args, Py_ss
         leg_of[j] = (int)leg;
     }
     if (get_doubles(args[0], &b[0], 18, 0, "lengths") < 0) goto fail;
-    if (get_doubles(args[2], &b[1], 12 * n, 0, "frames") < 0) goto fail;
+    if (get_doubles(args[2], &b[1], SF_SIZE * n, 0, "frames") < 0) goto fail;
     if (get_doubles(args[3], &b[2], WC_SIZE, 0, "constants") < 0) goto fail;
     if (get_doubles(args[5], &b[3], -1, 0, "fit") < 0) goto fail;
     Buf out;
@@ -592,11 +592,11 @@ static PyObject *fp_stance_estimate(PyObject *self, PyObject *const *args, Py_ss
                 solved = 0;
                 break;
             }
-            const double *fr = frames + 12 * j;
+            const double *ax = frames + SF_SIZE * j + SF_AXES, *org = frames + SF_SIZE * j + SF_ORIGIN;
             double x = res[0], y = res[1], z = res[2];
-            body[j][0] = ((fr[0] * x + fr[1] * y) + fr[2] * z) + fr[9];
-            body[j][1] = ((fr[3] * x + fr[4] * y) + fr[5] * z) + fr[10];
-            body[j][2] = ((fr[6] * x + fr[7] * y) + fr[8] * z) + fr[11];
+            body[j][0] = ((ax[0] * x + ax[1] * y) + ax[2] * z) + org[0];
+            body[j][1] = ((ax[3] * x + ax[4] * y) + ax[5] * z) + org[1];
+            body[j][2] = ((ax[6] * x + ax[7] * y) + ax[8] * z) + org[2];
             new_omega[j] = res[3];
         }
         if (solved) {

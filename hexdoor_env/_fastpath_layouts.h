@@ -10,7 +10,7 @@
 #define HEXDOOR_FASTPATH_LAYOUTS_H
 
 /* A hash of the table; the module exposes it as LAYOUTS_DIGEST (hexdoor_env/fastpath.py). */
-#define FASTPATH_LAYOUTS_DIGEST "44f2016e0ae3913f"
+#define FASTPATH_LAYOUTS_DIGEST "de09e1c9d727e2b8"
 
 /* Layout of the packed leg data (kinematics/leg_data.py, _LegData.packed). */
 enum {
@@ -48,6 +48,13 @@ enum {
     WC_ROT_STEP_TOL = 13,
     WC_POLAR_MIN_DET = 14,
     WC_SIZE = 15           /* the length */
+};
+
+/* Layout of one stance leg's row of the packed LCS frames (kinematics/stance_estimator.py, _Stance.packed_frames). */
+enum {
+    SF_AXES = 0,   /* 9 values */
+    SF_ORIGIN = 9, /* 3 values */
+    SF_SIZE = 12   /* the length */
 };
 
 /* Layout of a packed ground fit of three feet (kinematics/stance.py, _GroundFit.packed). */

@@ -1,10 +1,11 @@
 """The packed float64 layouts that the C kernels and their Python packers share: one table.
 
 The kernels of ``hexdoor_env/_fastpath.c`` read some of their inputs as one flat float64 array
-with fixed offsets (the per-geometry leg data, the constants of the warm solve, the ground fit),
-and the Python code of :mod:`hexdoor_env.kinematics` writes those arrays.  Both sides must agree
-on every offset; a value read from the wrong slot gives wrong poses without any error.  So each
-layout is written once, here, as an ordered tuple of (C name, size) fields:
+with fixed offsets (the per-geometry leg data, the constants of the warm solve, the ground fit) or
+as rows of one layout each (the stance legs' frames), and the Python code of
+:mod:`hexdoor_env.kinematics` writes those arrays.  Both sides must agree on every offset; a
+value read from the wrong slot gives wrong poses without any error.  So each layout is written
+once, here, as an ordered tuple of (C name, size) fields:
 
 * the C side reads ``hexdoor_env/_fastpath_layouts.h``, generated from this table by
   ``python scripts/generate_fastpath_layouts.py --write`` (the header is committed, so a build
@@ -18,7 +19,7 @@ layout is written once, here, as an ordered tuple of (C name, size) fields:
   a module built from another table is found, rather than let it read misplaced values.
 
 The enum names are the ones the kernels have always used; a field's constant is its offset, and
-``size_name`` (where a layout has one) the total length.
+``size_name`` (where a layout has one) the total length (of one row, for a row layout).
 """
 
 from __future__ import annotations
@@ -159,6 +160,18 @@ WARM_CONSTANTS = Layout(
     size_name="WC_SIZE",
 )
 
+#: One row of ``_Stance.packed_frames`` (hexdoor_env/kinematics/stance_estimator.py), read by
+#: ``stance_estimate``: a stance leg's LCS frame in the RCS.  The array holds one such row per stance
+#: leg, in the stance's order, (n, SF_SIZE); the kernel reads row j at ``SF_SIZE * j``.
+STANCE_FRAME = Layout(
+    "one stance leg's row of the packed LCS frames (kinematics/stance_estimator.py, _Stance.packed_frames)",
+    (
+        Field("SF_AXES", 9),  # the LCS axes in the RCS, row-major 3x3 (the leg's block of LD_ROT)
+        Field("SF_ORIGIN", 3),  # the LCS origin in the RCS (the leg's row of LD_TRANS)
+    ),
+    size_name="SF_SIZE",
+)
+
 #: ``_GroundFit.packed`` for three feet (hexdoor_env/kinematics/stance.py): the trilateration frame
 #: and the feet.
 GROUND_FIT_THREE = Layout(
@@ -188,7 +201,7 @@ GROUND_FIT_MANY = Layout(
 )
 
 #: Every layout, in the header's order.
-LAYOUTS: tuple[Layout, ...] = (LEG_DATA, WARM_CONSTANTS, GROUND_FIT_THREE, GROUND_FIT_MANY)
+LAYOUTS: tuple[Layout, ...] = (LEG_DATA, WARM_CONSTANTS, STANCE_FRAME, GROUND_FIT_THREE, GROUND_FIT_MANY)
 
 
 def _validate(layout: Layout) -> None:

@@ -105,6 +105,8 @@ def test_the_header_keeps_the_offsets_the_kernels_were_written_for() -> None:
     assert layouts.LEG_DATA.offset("LD_HI") == 90
     assert layouts.LEG_DATA.length() == 117
     assert layouts.WARM_CONSTANTS.length() == 15
+    assert layouts.STANCE_FRAME.offset("SF_ORIGIN") == 9
+    assert layouts.STANCE_FRAME.length() == 12
     assert layouts.GROUND_FIT_THREE.offset("GF_GROUND") == 17
     assert layouts.GROUND_FIT_THREE.length() == 26
     assert layouts.GROUND_FIT_MANY.offset("GF_CENTRED") == 4
@@ -123,6 +125,28 @@ def test_each_packed_array_has_its_layouts_length() -> None:
         layout = layouts.GROUND_FIT_THREE if len(legs) == 3 else layouts.GROUND_FIT_MANY
         assert fit.packed.shape == (layout.length(len(legs)),)
         assert fit.packed[layout.offset("GF_N")] == len(legs)
+        frames = estimator._stance(legs).packed_frames
+        assert frames.dtype == np.float64 and frames.flags.c_contiguous
+        assert frames.shape == (len(legs), layouts.STANCE_FRAME.length())
+
+
+def test_the_stance_frames_are_packed_as_the_kernel_was_written_for() -> None:
+    # Before the layout table had STANCE_FRAME, _Stance.packed_frames was packed by hand, a row per
+    # stance leg: its LCS axes (row-major) then its origin; the same bytes, and the Python's frames.
+    data = _leg_data(DEFAULT_GEOMETRY)
+    estimator = kin.StanceEstimator()
+    axes, origin = layouts.STANCE_FRAME.offset("SF_AXES"), layouts.STANCE_FRAME.offset("SF_ORIGIN")
+    for legs in [(1, 3, 5), (2, 4, 6), (6, 1, 3), (1, 2, 4, 5), (1, 2, 3, 4, 6), (1, 2, 3, 4, 5, 6)]:
+        stance = estimator._stance(legs)
+        by_hand = np.array(
+            [data.rot[leg - 1].ravel().tolist() + data.trans[leg - 1].tolist() for leg in legs]
+        )
+        assert stance.packed_frames.tobytes() == by_hand.tobytes()
+        assert stance.packed_frames.tobytes() == np.array(stance.frames).tobytes()
+        for j, leg in enumerate(legs):
+            row = stance.packed_frames[j]
+            assert row[axes : axes + 9].tobytes() == data.rot[leg - 1].tobytes()
+            assert row[origin : origin + 3].tobytes() == data.trans[leg - 1].tobytes()
 
 
 def test_layout_pack_takes_every_field_at_its_size() -> None:

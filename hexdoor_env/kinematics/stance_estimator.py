@@ -57,7 +57,9 @@ class _Stance(NamedTuple):
     rows: list[int]  # the same, as Python ints
     frames: list[tuple[float, ...]]  # per leg: its LCS axes (row-major 3x3) and origin in the RCS
     row_tuple: tuple[int, ...]  # ``rows`` for the C kernel
-    packed_frames: FloatArray  # ``frames`` for the C kernel, (n, 12)
+    #: ``frames`` for the C kernel: a row per leg in the layout
+    #: :data:`~hexdoor_env.fastpath_layouts.STANCE_FRAME` (its ``SF_*``), (n, SF_SIZE).
+    packed_frames: FloatArray
 
 
 class _WarmConstants(NamedTuple):
@@ -250,8 +252,12 @@ class StanceEstimator:
             leg_list, idx = _stance_index(key)
             data = self._data
             frames = [tuple(data.rot[i].ravel().tolist() + data.trans[i].tolist()) for i in idx]
+            packed = [
+                fastpath_layouts.STANCE_FRAME.pack({"SF_AXES": data.rot[i], "SF_ORIGIN": data.trans[i]})
+                for i in idx
+            ]
             rows = idx.tolist()
-            stance = _Stance(leg_list, idx, rows, frames, tuple(rows), np.array(frames))
+            stance = _Stance(leg_list, idx, rows, frames, tuple(rows), np.array(packed))
             self._stances[key] = stance
         return stance
 
