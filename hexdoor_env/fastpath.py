@@ -12,7 +12,10 @@ its reference:
 * ``gait_ticks``: the numpy per-tick foot targets of :meth:`~hexdoor_env.gait.TripodGait.plan`;
 * ``stance_estimate``: the warm path of :meth:`~hexdoor_env.kinematics.StanceEstimator.estimate`
   (Eq. 5), whose reference is in Python floats (its Newton solves agree with the numpy quartic
-  and SVD of :func:`~hexdoor_env.kinematics.body_pose_from_stance` only to rounding).
+  and SVD of :func:`~hexdoor_env.kinematics.body_pose_from_stance` only to rounding).  Eq. 5 so
+  has a cold solve (no fast path) and a warm solve with its kernel; the docstring of
+  :mod:`hexdoor_env.kinematics.stance_estimator` says why the Python warm solve stays, and which
+  places and tests a change to the formula involves.
 
 Their results are bit-identical to the reference, which runs whenever the kernels are absent,
 switched off, or hand a case back (non-finite input, a leg whose warm start fails, a rotation fit

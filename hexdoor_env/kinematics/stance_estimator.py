@@ -5,6 +5,48 @@ control ticks (to rounding: Newton steps stand in for the quartic and the SVD), 
 cost.  Its Python-float code is the reference of the C kernel ``stance_estimate``
 (:mod:`hexdoor_env.fastpath`), which transcribes it bit for bit and hands back every case that needs
 the quartic or the SVD.
+
+Why Eq 5 has three implementations (decided in issue 21, and kept on purpose)
+------------------------------------------------------------------------------
+* the cold solve, :func:`~hexdoor_env.kinematics.stance.body_pose_from_stance`: Eq 6's quartic per
+  leg (:mod:`~hexdoor_env.kinematics.fk`) and the SVD fits.  The readable, mathematical reference,
+  and what the warm solve falls back on, leg by leg (no previous solution, a Newton result that
+  fails its checks);
+* the warm solve here, :func:`_warm_leg` (Newton on ``omega = sin(psi)`` from the previous tick)
+  with the rotation fits' Newton steps (``_polar_rotation``, ``_rotation_near`` in
+  :mod:`~hexdoor_env.kinematics.stance`): an algorithm of its own, not a copy of the cold formula,
+  whose results differ from the quartic's and the SVD's in the last bits (~1e-15);
+* the C kernel ``stance_estimate`` (``hexdoor_env/_fastpath.c``: ``warm_leg``, ``solve_three``,
+  ``solve_kabsch``): the warm solve transcribed operation for operation.
+
+So the rule "one readable reference and at most one fast path beside it" holds per algorithm: the
+cold solve has no fast path, and the warm solve's Python floats are the reference of its one fast
+path, the kernel.  The Python warm solve cannot go.  It is what runs where the extension is absent
+or switched off (``HEXDOOR_FASTPATH=0``), and it gives the kernel's bits, so that episodes are
+bit-identical with and without C.  The cold solve in its place would change every episode's last
+bits from the first warm tick on, and cost ~15x as much per call (measured on the loaded 2-core
+machine, 2026-12-24, 400 ticks of a slow body motion, HEXDOOR_FASTPATH=0: three legs 0.41 ms warm,
+6.9 ms cold; six legs 0.60 ms, 9.0 ms); the kernel running the cold solve would lose what it is for.
+
+A change to Eqs 4-6 or to the fits is therefore a change in (up to) three places, the first two
+in Python and the third their transcription:
+
+1. the cold solve: ``fk.py`` (``_quartic``, ``_candidate_angles``, ``_fk_rows``) and/or the fits of
+   ``stance.py`` (``_GroundFit``, ``_trilaterate``, ``_nearest_rotation``);
+2. the warm solve: :func:`_warm_leg` and :func:`_warm_constants` here, and/or ``_polar_rotation``,
+   ``_rotation_near`` in ``stance.py`` (shared by both paths);
+3. the kernel: ``warm_leg``, ``polar_rotation``, ``rotation_near``, ``solve_three``,
+   ``solve_kabsch`` in ``_fastpath.c``; a new constant goes into the table's
+   :data:`~hexdoor_env.fastpath_layouts.WARM_CONSTANTS` (and :class:`StanceEstimator`'s pack), a
+   new per-leg input into :data:`~hexdoor_env.fastpath_layouts.STANCE_FRAME`; then
+   ``python scripts/generate_fastpath_layouts.py --write`` and a rebuild (``make setup``, or
+   ``python setup.py build_ext --inplace``).
+
+What catches a mismatch: 1 against 2, ``tests/test_speed_paths.py`` (the estimator against
+:func:`~hexdoor_env.kinematics.stance.body_pose_from_stance` to 1e-12 along paths, jumps, landings
+and env episodes, and the fallback counts); 2 against 3, ``tests/test_fastpath.py``
+(``test_stance_estimate_*`` and ``test_episodes_are_bit_identical_on_both_backends`` compare
+bytes); the cold solve against the IK of Eqs 2-3 (round trips), ``tests/test_kinematics.py``.
 """
 
 from __future__ import annotations
