@@ -75,6 +75,11 @@ _FALL_TILT = math.radians(30.0)  # rad, a body tilted further has fallen
 #: the ``wide`` suite (40 N m/rad) needs 50-65 N at the tool to hold its leaf open; at 50 N its
 #: walk-through could not step (wide seed 3027).  Locked-door pushes peak at ~175 N either way.
 DEFAULT_GAIT_CONTACT_FORCE = 65.0
+#: N, the default ``leaf_force_limit``: a pull door's leaf pressing on one of the robot's geoms that
+#: the F/T sensor does not carry (deck, cabinet, skirt, a leg's struts or U joints) with more than
+#: this ends the episode as ``force_limit``.  The tool's limit (the paper's 250 N task stop) applied to
+#: the rest of the robot.  Measurements: ``docs/pull_doors.md``.
+DEFAULT_LEAF_FORCE_LIMIT = 250.0
 # The legs do not lift for this many steps after a touch reflex: a tool that just tapped a
 # surface is likely to tap again, and unloading a tripod shifts the body by a millimetre.
 _GAIT_TOUCH_COOLDOWN_STEPS = 15
@@ -177,10 +182,19 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
     (x > 0.16 m in the world) with no safety stop; ``info["is_success"]``.
     Terminations, with ``info["termination"]``:
     ``success``; ``force_limit`` (tool force above ``force_limit`` = 250 N at any
-    control tick: the paper's "task stops"); ``fall`` (body below 0.30 m or tilted
+    control tick: the paper's "task stops"; or, at a pull door, the door pressing on the robot's
+    body or legs with more than ``leaf_force_limit`` = 250 N at a control tick, see below);
+    ``fall`` (body below 0.30 m or tilted
     over 30 deg); ``sim_unstable`` (a MuJoCo warning, a non-finite state or a loop
     gap over 5 mm); ``blocked`` (the policy declared the door blocked with
     :meth:`declare_blocked`, or under ``stop_action`` with the action's stop component).
+    A pull door's leaf swings toward the robot and can press on its legs and body, forces the
+    F/T sensor does not carry: ``info["leaf_body_force"]`` is this step's largest contact normal
+    force (N) between the door (leaf, handle, bolts) and one robot geom other than the tool and
+    the feet (deck, cabinet, skirt, a leg's struts or U joints; :meth:`HexdoorPhysics.leaf_body_force`),
+    over the control ticks, and ``info["peak_leaf_body_force"]`` the episode's.  Both are exactly 0
+    at a push door, which is not watched (its leaf meets only the deck, cabinet, tool and feet,
+    when the robot pushes it).
     ``info["correct_outcome"]`` is true for success on an openable door and for
     ``blocked`` on one this robot cannot open: locked, with a jammed handle, or with a closer
     that needs more push than the robot has (``Scenario.openable_by``).
@@ -196,6 +210,7 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
     | mass_damper | MassDamperParams() | M, C and the action scales of Eq. (7) |
     | gait | GaitParams() | thresholds and timing of the 3-3 gait |
     | force_limit | 250.0 | N, tool force that stops the task |
+    | leaf_force_limit | 250.0 | N, a pull door's force on the body or a leg that stops the task |
     | force_soft | 100.0 | N, tool force above which the force cost starts |
     | w_door, w_progress, w_force, success_bonus | 10, 10, 1, 100 | reward weights |
     | render_mode | None | "rgb_array" or "human" (MuJoCo's passive viewer; needs a display) |
@@ -215,6 +230,9 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
     - v0: first release.
     - v0, addition: ``model``, ``data`` and ``dt`` properties.
     - v0, addition: ``stop_action`` (default off, so the 6-D action and every episode are unchanged).
+    - v0, addition: pull doors (``Scenario.opening``), ``info["leaf_body_force"]``,
+      ``info["peak_leaf_body_force"]`` and ``leaf_force_limit`` (0 and unwatched at a push door,
+      so every push-door episode is unchanged).
     """
 
     metadata: dict[str, Any] = {"render_modes": ["human", "rgb_array"], "render_fps": 50}  # noqa: RUF012
@@ -228,6 +246,7 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
         gait: GaitParams | None = None,
         force_limit: float = 250.0,
         force_soft: float = 100.0,
+        leaf_force_limit: float = DEFAULT_LEAF_FORCE_LIMIT,
         touch_force_rise: float | None = 25.0,
         gait_contact_force: float = DEFAULT_GAIT_CONTACT_FORCE,
         w_door: float = 10.0,
@@ -250,6 +269,7 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
             gait=gait,
             force_limit=force_limit,
             force_soft=force_soft,
+            leaf_force_limit=leaf_force_limit,
             touch_force_rise=touch_force_rise,
             gait_contact_force=gait_contact_force,
             w_door=w_door,
@@ -282,6 +302,9 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
         self.frame_skip = frame_skip
         self.force_limit = float(force_limit)
         self.force_soft = float(force_soft)
+        if not 0.0 < leaf_force_limit:
+            raise ValueError(f"leaf_force_limit={leaf_force_limit!r} must be > 0 (N)")
+        self.leaf_force_limit = float(leaf_force_limit)
         if touch_force_rise is not None and not 0.0 < touch_force_rise < force_limit:
             raise ValueError(f"touch_force_rise={touch_force_rise!r} must be None or in (0, force_limit)")
         self.touch_force_rise = touch_force_rise
@@ -312,6 +335,9 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
         self._saturated = False
         self._estimator = kinematics.StanceEstimator(geometry)  # Eq. 5, warm-started tick to tick
         self._scenario_cache: tuple[Scenario | None, dict[str, Any]] = (None, {})
+        self._watch_leaf = False  # a pull door: its leaf's force on the body and legs is watched
+        self._step_leaf_force = 0.0
+        self._peak_leaf_force = 0.0
 
     # ------------------------------------------------------------------
     # Gymnasium API
@@ -331,6 +357,9 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
         self._steps = 0
         self._last_touch_step = -(10**9)
         self._peak_force = 0.0
+        self._watch_leaf = self.scenario.opening == "pull"
+        self._step_leaf_force = 0.0
+        self._peak_leaf_force = 0.0
         self._terminated_reason: str | None = None
         physics = self._physics()
         self._prev_door_angle = physics.door_angle()
@@ -365,6 +394,7 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
         self._steps += 1
         self._stance_legs = self.controller.gait.stance_legs()
         self._peak_force = max(self._peak_force, step_peak)
+        self._peak_leaf_force = max(self._peak_leaf_force, self._step_leaf_force)
         loop_gap = physics.loop_gap()
         reason = reason or self._check_failure(loop_gap)
         unstable = reason == "sim_unstable"
@@ -391,8 +421,11 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
         """Send the plan's set-points tick by tick and watch the tool force.
 
         Returns the termination reason (``"force_limit"`` or None), the raw force reading of
-        largest norm and whether the touch reflex fired.  This loop runs at 1 kHz next to
-        ``mj_step``: it works on Python floats and hoists every look-up out of the loop.
+        largest norm and whether the touch reflex fired.  At a pull door it also keeps the largest
+        :meth:`HexdoorPhysics.leaf_body_force` of the ticks in ``_step_leaf_force`` and ends the
+        step with ``"force_limit"`` at a tick where it exceeds ``leaf_force_limit``.  This loop
+        runs at 1 kHz next to ``mj_step``: it works on Python floats and hoists every look-up
+        out of the loop.
         """
         model, data, views = physics.model, physics.data, physics.views
         mj_step = _mj_step  # a local name: the loop below runs at 1 kHz
@@ -415,6 +448,9 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
         raw_peak_norm = -1.0
         fx0, fy0, fz0 = sensors[f0], sensors[f0 + 1], sensors[f0 + 2]
         touched = False
+        watch_leaf = self._watch_leaf  # a pull door (never a push door: its numbers stay as they were)
+        leaf_limit = self.leaf_force_limit
+        self._step_leaf_force = leaf_peak = 0.0
         for k in range(ticks):
             ctrl[actuators] = rows[k * width : (k + 1) * width]
             mj_step(model, data)
@@ -425,6 +461,12 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
                 raw_peak = (fx, fy, fz)
             if norm > screen and self._true_tool_force() > self.force_limit:
                 return "force_limit", raw_peak, touched
+            if watch_leaf:
+                leaf = physics.leaf_body_force()
+                if leaf > leaf_peak:
+                    self._step_leaf_force = leaf_peak = leaf
+                if leaf > leaf_limit:
+                    return "force_limit", raw_peak, touched
             dx, dy, dz = fx - fx0, fy - fy0, fz - fz0
             if not touched and math.sqrt(dx * dx + dy * dy + dz * dz) > rise_limit:
                 # Touch reflex: the onboard controller ends the motion segment on a force pulse.
@@ -610,6 +652,7 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
 
     def _finish_blocked(self) -> tuple[FloatArray, float, bool, bool, dict[str, Any]]:
         self._terminated_reason = "blocked"
+        self._step_leaf_force = 0.0  # the step simulates nothing
         terms = dict.fromkeys(self._reward_names(), 0.0)
         if not self.scenario.openable_by(self.geometry):
             terms["reward_success"] = self.weights["success"]
@@ -691,6 +734,8 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
             "feet_world": physics.feet_world(),
             "peak_tool_force": self._peak_force,
             "step_peak_tool_force": step_peak,
+            "leaf_body_force": self._step_leaf_force,
+            "peak_leaf_body_force": self._peak_leaf_force,
             "ft_saturated": bool(self._saturated),
             "loop_gap": physics.loop_gap() if loop_gap is None else loop_gap,
             "gait_steps": self.controller.gait.steps_taken,

@@ -86,6 +86,15 @@ class HexdoorPhysics:
         self.handle_qpos = int(m.joint(C.HANDLE_HINGE).qposadr[0])
         self.bolt_qpos = int(m.joint(C.BOLT_SLIDE).qposadr[0]) if _has_joint(m, C.BOLT_SLIDE) else -1
         self.tool_geom_ids = np.array([m.geom(n).id for n in C.TOOL_GEOMS])
+        # The door's moving geoms (leaf, handle, bolts: the door body's subtree) and the robot's geoms
+        # whose contact forces the F/T sensor does not carry (the torso's subtree less the tool's,
+        # less the feet), as masks over the geoms: :meth:`leaf_body_force` reads them.
+        door_geoms = _subtree_geom_mask(m, self.door_id)
+        body_geoms = _subtree_geom_mask(m, self.torso_id) & ~_subtree_geom_mask(m, self.tool_id)
+        body_geoms[self.foot_geom_ids] = False
+        self.door_geom_mask: NDArray[np.bool_] = door_geoms
+        self.body_geom_mask: NDArray[np.bool_] = body_geoms
+        self._force6 = np.zeros(6)
         # Mass and centre of mass of everything behind the sensor, in the sensor (RCS) frame,
         # as a calibration of the real tool would give them.
         self.tool_mass = float(m.body_subtreemass[self.tool_id])
@@ -192,6 +201,35 @@ class HexdoorPhysics:
             total += f_world if g2 in tool else -f_world
         return total
 
+    def leaf_body_force(self) -> float:
+        """Largest contact normal force (N) between the door and one robot geom the F/T sensor misses.
+
+        The door is the door body's geoms (leaf, handle, bolts); the robot's geoms are those of
+        the torso's subtree except the tool's (behind the sensor: the sensor carries their
+        forces) and the feet: the deck, cabinet, skirt, leg struts and U joints.  Per robot geom
+        the normal forces of its contacts with the door are summed; the largest sum is returned,
+        0.0 without such a contact.  A push door's leaf meets only the deck, cabinet, tool and
+        feet; a pull door's also the legs, skirt and sensor housing (``scene.PULL_LEAF_BIT``).
+        Read after ``mj_step`` (or ``mj_forward``): the forces of the contacts it computed.
+        """
+        d = self.data
+        n = d.ncon
+        if n == 0:
+            return 0.0
+        pairs = d.contact.geom[:n]
+        g1, g2 = pairs[:, 0], pairs[:, 1]
+        door, body = self.door_geom_mask, self.body_geom_mask
+        hits = np.flatnonzero((door[g1] & body[g2]) | (body[g1] & door[g2]))
+        if hits.size == 0:
+            return 0.0
+        m, buf = self.model, self._force6
+        per_geom: dict[int, float] = {}
+        for i, a, b in zip(hits.tolist(), g1[hits].tolist(), g2[hits].tolist(), strict=True):
+            mujoco.mj_contactForce(m, d, i, buf)
+            geom = b if body[b] else a
+            per_geom[geom] = per_geom.get(geom, 0.0) + float(buf[0])
+        return max(per_geom.values())
+
     # -- door --------------------------------------------------------------
     def door_angle(self) -> float:
         """Door opening angle (rad), 0 closed, positive open (away from the robot; toward it if pulled)."""
@@ -215,6 +253,15 @@ def _as_slice(ids: NDArray[np.int64]) -> slice | NDArray[np.int64]:
     if len(ids) and np.array_equal(ids, np.arange(ids[0], ids[0] + len(ids))):
         return slice(int(ids[0]), int(ids[0]) + len(ids))
     return ids
+
+
+def _subtree_geom_mask(model: mujoco.MjModel, root: int) -> NDArray[np.bool_]:
+    """Which geoms belong to body ``root`` or one of its descendants."""
+    inside = np.zeros(model.nbody, dtype=bool)
+    inside[root] = True
+    for b in range(root + 1, model.nbody):  # MuJoCo numbers a body after its parent
+        inside[b] = inside[model.body_parentid[b]]
+    return inside[model.geom_bodyid]
 
 
 def _has_joint(model: mujoco.MjModel, name: str) -> bool:

@@ -44,6 +44,7 @@ from numpy.typing import NDArray
 from hexdoor_env.ft_sensor import FTSensorModel
 from hexdoor_env.geometry import DEFAULT_GEOMETRY, RobotGeometry
 from hexdoor_env.scene import (
+    DOOR_GAP,
     DOOR_GEOMETRY_RANGES,
     HANDLE_BACKSET,
     HANDLE_LEVER_LENGTH,
@@ -78,6 +79,9 @@ FT_TORQUE_NOISE_RATIO = 1.0 / 30.0  # (N m) / N, torque noise std per unit of fo
 #: Measured on the `envelope` suite: the doors needing up to 69 N opened; four needing 103-114 N
 #: did not (the walk-through stalled, the legs holding 120-124 N against the leaf).  A door that
 #: needs more is out of the robot's reach, as a locked one is: a safe stop is its correct outcome.
+#: A pull door's force (a pull at the handle) is held to the same number: the legs hold the body
+#: against a pull at the tool by the same foot friction they hold it against a push with.  That is
+#: an assumption until a policy pulls doors open (``docs/pull_doors.md``).
 ROBOT_PUSH_FORCE = 100.0
 
 #: The door's and the handle's geometry fields, numeric :class:`DoorParameters` fields all.
@@ -331,23 +335,37 @@ class Scenario:
     def openable_by(self, geometry: RobotGeometry = DEFAULT_GEOMETRY) -> bool:
         """Whether a robot of ``geometry`` can open the door.
 
-        Not locked, no jammed handle, and a closer the robot can push against:
-        :meth:`opening_force` at most :data:`ROBOT_PUSH_FORCE`.  A safe stop is the correct
-        outcome where it cannot.
+        Not locked, no jammed handle, and a closer the robot can push (or, at a pull door, pull)
+        against: :meth:`opening_force` at most :data:`ROBOT_PUSH_FORCE`.  A safe stop is the
+        correct outcome where it cannot.
         """
         return not (self.locked or self.handle_jammed) and self.opening_force(geometry) <= ROBOT_PUSH_FORCE
 
     def opening_force(self, geometry: RobotGeometry = DEFAULT_GEOMETRY) -> float:
-        """The least push (N) that holds the leaf open wide enough for the robot to pass.
+        """The least force (N) that holds the leaf open wide enough for the robot to pass.
 
         The best case for the robot: the leaf open to the smallest angle ``q`` at which a robot
         as wide as ``geometry.robot_width`` (``W``) passes beside it on the latch side, ``cos q
-        = 1 - W / door_width`` (90 deg for a door narrower than the robot), pushed at its free
-        edge, ``(closer_stiffness * (q + closer_preload) + hinge_friction) / door_width``.
+        = 1 - W / door_width`` (90 deg for a door narrower than the robot), held there against
+        the closer and the hinge friction, ``closer_stiffness * (q + closer_preload) +
+        hinge_friction``, by a force square to the leaf at a lever arm ``r``:
+
+        * a push door is pushed at its free edge, ``r = door_width``;
+        * a pull door is pulled at its handle, ``r = DOOR_GAP + door_width - handle_backset``
+          (the handle axis's distance from the hinge axis, 1.068 m for the paper's door): a
+          closed pull leaf offers the tool nothing else to pull by (its robot-side face is
+          flat; the free edge is out of reach until the leaf is open).  The same door needs
+          ``door_width / r`` times the force pulled as pushed: 2-7 % more over the widths and
+          backsets allowed, 6 % for the paper's door.
+
+        The passing angle is the same either way: the leaf, on the robot's side or the far one,
+        leaves the doorway ``door_width * (1 - cos q)`` clear beside its free edge.
         """
         width = self.door_width
         angle = math.acos(min(1.0, max(0.0, 1.0 - geometry.robot_width / width)))
         torque = self.closer_stiffness * (angle + self.closer_preload) + self.hinge_friction
+        if self.opening == "pull":
+            return torque / (DOOR_GAP + width - self.handle_backset)
         return torque / width
 
     # -- what the simulation consumes ----------------------------------------

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import re
 
 import mujoco
@@ -19,8 +20,14 @@ import pytest
 from hexdoor_env import DEFAULT_GEOMETRY
 from hexdoor_env import constants as C
 from hexdoor_env.physics import HexdoorPhysics
-from hexdoor_env.scenario import SUITES, Scenario, ScenarioDistribution, paper_distribution
-from hexdoor_env.scene import OPENINGS, PULL_HINGE_BACKSTOP, build_scene, scene_xml
+from hexdoor_env.scenario import (
+    ROBOT_PUSH_FORCE,
+    SUITES,
+    Scenario,
+    ScenarioDistribution,
+    paper_distribution,
+)
+from hexdoor_env.scene import DOOR_GAP, OPENINGS, PULL_HINGE_BACKSTOP, build_scene, scene_xml
 from tests.helpers import door_driver, settle, standing_physics, warnings_raised
 
 SIDES = ("right", "left")
@@ -397,3 +404,29 @@ def test_every_pull_door_element_is_named() -> None:
     wall = model.geom("wall_right").id
     assert not (model.geom_contype[leaf] & model.geom_conaffinity[wall])
     assert not (model.geom_contype[wall] & model.geom_conaffinity[leaf])
+
+
+# -- (i) which pull doors the robot can open ---------------------------------------------------
+def test_a_pull_door_is_pulled_at_its_handle() -> None:
+    width = DEFAULT_GEOMETRY.robot_width  # 0.9 m: the leaf open to acos(1 - 0.9 / 1.13) = 78.3 deg
+    door = Scenario(opening="pull")
+    angle = math.acos(1.0 - width / 1.13)
+    lever = DOOR_GAP + 1.13 - 0.065  # the handle axis's distance from the hinge axis, 1.068 m
+    assert door.opening_force() == pytest.approx((12.0 * (angle + 0.35) + 0.5) / lever)
+    assert door.opening_force() == pytest.approx(19.75, abs=0.01)  # pushed: 18.66 N
+    assert door.opening_force() / Scenario().opening_force() == pytest.approx(1.13 / lever)
+    assert door.openable and door.openable_by(DEFAULT_GEOMETRY)
+    # The backset moves the handle, and so the pull, toward the hinge: more force.
+    assert door.replace(handle_backset=0.07).opening_force() > door.opening_force()
+    assert Scenario(handle_backset=0.07).opening_force() == Scenario().opening_force()  # a push: no
+
+
+def test_a_locked_jammed_or_too_heavy_pull_door_is_not_openable() -> None:
+    assert not Scenario(opening="pull", locked=True).openable
+    assert not Scenario(opening="pull", handle_jammed=True).openable
+    # A closer of 63 N m/rad: 96.1 N pushed at the free edge, 101.7 N pulled at the handle.
+    push, pull = Scenario(closer_stiffness=63.0), Scenario(closer_stiffness=63.0, opening="pull")
+    assert push.opening_force() < ROBOT_PUSH_FORCE < pull.opening_force()
+    assert push.openable and not pull.openable
+    heavy = Scenario(opening="pull", door_width=1.8, closer_stiffness=180.0, closer_preload=1.0)
+    assert heavy.opening_force() > 2 * ROBOT_PUSH_FORCE and not heavy.openable  # 212 N
