@@ -73,6 +73,25 @@ def _rollout(env_id: str, actions: list[Any]) -> list[Step]:
     return out
 
 
+@pytest.fixture(scope="module")
+def recorded() -> dict[str, tuple[list[Any], list[Step]]]:
+    """Per env id, its ``_actions`` and one ``_rollout`` of them, made once for the module.
+
+    The tests below that only read a roll-out share it; the determinism test plays the same actions
+    on a second, fresh env and compares the two.
+    """
+    return {}
+
+
+def _recorded_rollout(
+    recorded: dict[str, tuple[list[Any], list[Step]]], env_id: str
+) -> tuple[list[Any], list[Step]]:
+    if env_id not in recorded:
+        actions = _actions(env_id)
+        recorded[env_id] = (actions, _rollout(env_id, actions))
+    return recorded[env_id]
+
+
 def _same(a: Any, b: Any) -> bool:
     """Bit-identical values: arrays by dtype, shape and bytes, floats by their bits (NaN included)."""
     if isinstance(a, dict):
@@ -125,9 +144,11 @@ def test_sb3_check_env(env_id: str) -> None:
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
-def test_same_seed_and_actions_give_a_bit_identical_episode(env_id: str) -> None:
-    actions = _actions(env_id)
-    first, second = _rollout(env_id, actions), _rollout(env_id, actions)
+def test_same_seed_and_actions_give_a_bit_identical_episode(
+    env_id: str, recorded: dict[str, tuple[list[Any], list[Step]]]
+) -> None:
+    actions, first = _recorded_rollout(recorded, env_id)
+    second = _rollout(env_id, actions)
     assert len(first) == len(second) > 1
     for i, ((o1, r1, te1, tr1, i1), (o2, r2, te2, tr2, i2)) in enumerate(zip(first, second, strict=True)):
         assert o1.dtype == o2.dtype and np.array_equal(o1, o2), f"observation {i}"
@@ -153,8 +174,10 @@ def test_the_unpickled_env_starts_where_the_original_does(env_id: str) -> None:
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
-def test_the_reward_is_the_sum_of_its_terms_at_every_step(env_id: str) -> None:
-    steps = _rollout(env_id, _actions(env_id))
+def test_the_reward_is_the_sum_of_its_terms_at_every_step(
+    env_id: str, recorded: dict[str, tuple[list[Any], list[Step]]]
+) -> None:
+    _, steps = _recorded_rollout(recorded, env_id)
     for i, (_, reward, _, _, info) in enumerate(steps[1:], start=1):
         terms = [value for key, value in info.items() if key.startswith("reward_")]
         assert terms, f"no reward_* terms in info at step {i}"

@@ -304,14 +304,19 @@ def test_env_pickles_and_renders_rgb() -> None:
     clone.close()
 
 
-def test_ppo_trains_2000_steps_in_a_subprocess(tmp_path) -> None:  # type: ignore[no-untyped-def]
+def test_ppo_trains_across_episodes_in_a_subprocess(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    # Two rollouts of 256 steps and two updates, across two episode truncations (200 steps each):
+    # the whole SB3 loop on HexDoor-v0 in a fresh process (was 2000 steps, four rollouts of 512;
+    # the length asserted nothing and cost ~1500 env steps).
     script = textwrap.dedent(
         f"""
         import gymnasium as gym, hexdoor_env
         from stable_baselines3 import PPO
         env = gym.make("HexDoor-v0", max_episode_steps=200)
-        model = PPO("MlpPolicy", env, n_steps=512, batch_size=128, n_epochs=1, seed=0, verbose=0)
-        model.learn(2000)
+        model = PPO("MlpPolicy", env, n_steps=256, batch_size=64, n_epochs=1, seed=0, verbose=0)
+        model.learn(512)
+        assert model.num_timesteps == 512 and model._n_updates == 2, (model.num_timesteps, model._n_updates)
+        assert len(model.ep_info_buffer) >= 2  # episodes ended (truncated at 200 steps) inside the rollouts
         model.save(r"{tmp_path / "ppo"}")
         PPO.load(r"{tmp_path / "ppo"}")
         print("ok")
