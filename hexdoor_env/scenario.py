@@ -67,8 +67,10 @@ __all__ = [
     "blocked_distribution",
     "broad_distribution",
     "envelope_distribution",
+    "mixed_distribution",
     "paper_distribution",
     "pinned_from_reset_options",
+    "pull_distribution",
     "wide_distribution",
 ]
 
@@ -784,6 +786,28 @@ def envelope_distribution() -> ScenarioDistribution:
     )
 
 
+def pull_distribution() -> ScenarioDistribution:
+    """The paper's setting with a pull door (``opening="pull"``): the leaf opens toward the robot.
+
+    Everything else as :func:`paper_distribution` (start yaw -45..45 deg, either handle side,
+    ...).  ``opening`` is a fixed rule, so its group draws nothing: seed ``s`` draws the scenario
+    of the ``paper`` suite's seed ``s`` with the door turned into a pull door, and the env's
+    random stream (the sensor noise) is the same too.
+    """
+    return paper_distribution().with_rules(fixed={"opening": "pull"})
+
+
+def mixed_distribution() -> ScenarioDistribution:
+    """The paper's setting with a push or a pull door, one or the other with p = 0.5 per episode.
+
+    The observation does not say which: the policy finds out by force alone.  ``opening`` is a
+    choice rule, drawn by its own group's call after the others (:meth:`ScenarioDistribution.sample`),
+    so every other field is the ``paper`` suite's draw for the same seed; the sensor noise, drawn
+    from the env's stream after the scenario, is not.
+    """
+    return paper_distribution().with_rules(choice={"opening": ("push", "pull")})
+
+
 #: Named suites; the distributions are immutable, so sharing them is safe.
 SUITES: Mapping[str, ScenarioDistribution] = MappingProxyType(
     {
@@ -792,5 +816,7 @@ SUITES: Mapping[str, ScenarioDistribution] = MappingProxyType(
         "blocked": blocked_distribution(),
         "broad": broad_distribution(),
         "envelope": envelope_distribution(),
+        "pull": pull_distribution(),
+        "mixed": mixed_distribution(),
     }
 )

@@ -25,7 +25,9 @@ from hexdoor_env.scenario import (
     SUITES,
     Scenario,
     ScenarioDistribution,
+    mixed_distribution,
     paper_distribution,
+    pull_distribution,
 )
 from hexdoor_env.scene import DOOR_GAP, OPENINGS, PULL_HINGE_BACKSTOP, build_scene, scene_xml
 from tests.helpers import door_driver, settle, standing_physics, warnings_raised
@@ -430,3 +432,32 @@ def test_a_locked_jammed_or_too_heavy_pull_door_is_not_openable() -> None:
     assert push.openable and not pull.openable
     heavy = Scenario(opening="pull", door_width=1.8, closer_stiffness=180.0, closer_preload=1.0)
     assert heavy.opening_force() > 2 * ROBOT_PUSH_FORCE and not heavy.openable  # 212 N
+
+
+# -- (j) the pull and mixed suites ---------------------------------------------------------
+def test_the_pull_suite_is_the_paper_suite_with_pull_doors() -> None:
+    assert SUITES["pull"] == pull_distribution() and SUITES["mixed"] == mixed_distribution()
+    assert pull_distribution().fixed["opening"] == "pull"
+    for seed in range(100):
+        paper = SUITES["paper"].sample(np.random.default_rng(seed))
+        pull = SUITES["pull"].sample(np.random.default_rng(seed))
+        assert pull == paper.replace(opening="pull") and pull.openable
+    rng_a, rng_b = np.random.default_rng(7), np.random.default_rng(7)
+    for _ in range(10):
+        SUITES["paper"].sample(rng_a), SUITES["pull"].sample(rng_b)
+    assert rng_a.random() == rng_b.random()  # the same stream: the env's sensor noise too
+
+
+def test_the_mixed_suite_draws_push_or_pull_and_the_paper_suite_s_other_fields() -> None:
+    openings = []
+    for seed in range(400):
+        paper = SUITES["paper"].sample(np.random.default_rng(seed))
+        mixed = SUITES["mixed"].sample(np.random.default_rng(seed))
+        assert mixed.replace(opening="push") == paper and mixed.openable
+        openings.append(mixed.opening)
+    assert 160 < openings.count("pull") < 240  # p = 0.5: measured 193 of 400
+    sides = {
+        (s.opening, s.handle_side)
+        for s in (SUITES["mixed"].sample(np.random.default_rng(i)) for i in range(40))
+    }
+    assert sides == {(o, h) for o in OPENINGS for h in SIDES}
