@@ -365,7 +365,7 @@ def test_envelope_draws_every_field_over_its_whole_range() -> None:
 
 
 def test_suites() -> None:
-    assert set(SUITES) == {"paper", "wide", "blocked", "broad", "envelope"}
+    assert set(SUITES) == {"paper", "wide", "blocked", "broad", "envelope", "pull", "mixed"}
     assert SUITES["paper"] == paper_distribution()
     assert SUITES["wide"] == wide_distribution()
     assert SUITES["blocked"] == blocked_distribution()
