@@ -24,10 +24,11 @@ env_kwargs:
   contact_history: 2
   search_box: null
   easy_reversal: 0.5
-  w_goal: 0.0
+  w_goal: 10
   stage_handle_distance:
   - 0.2
   - 1.5
+  goal_metric: below
 max_episode_steps: 12
 frame_stack: 1
 curriculum:
