@@ -458,11 +458,17 @@ class _PhaseEnv(HexDoorEnv):
                 out[[model.geom(n).id for n in names]] = True
                 return out
 
+            # A pull door's frame carries a solid door stop (hexdoor_env/scene.py): part of the door.
+            stop = (
+                (C.DOOR_STOP_GEOM,)
+                if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, C.DOOR_STOP_GEOM) >= 0
+                else ()
+            )
             self._ids = {
                 "handle": HandleIds.of(model),
                 "tool_geoms": mask(C.TOOL_GEOMS),
                 "handle_geoms": mask(_HANDLE_GEOMS),
-                "door_geoms": mask((C.DOOR_LEAF_GEOM, *_WALL_GEOMS)),
+                "door_geoms": mask((C.DOOR_LEAF_GEOM, *_WALL_GEOMS, *stop)),
             }
             self._ids_model = model
         return self._ids

@@ -184,3 +184,22 @@ def test_a_push_door_is_not_watched_its_info_is_exactly_zero() -> None:
         seen.add(env.scenario.opening)
     assert seen == {"push", "pull"}
     assert Scenario(**env.scenario.to_dict()) == env.scenario
+
+
+@pytest.mark.parametrize("opening", ["push", "pull"])
+def test_the_door_search_counts_a_pull_doors_stop_as_door(opening: str) -> None:
+    """``HexDoorLocateDoor-v0``'s touch reward counts the door's geoms: a pull door's solid stop
+    is one of them; a push door has none."""
+    env = gym.make(
+        "HexDoorLocateDoor-v0",
+        scenario_distribution=paper_distribution().with_rules(fixed={"opening": opening}),
+    )
+    env.reset(seed=0)
+    inner = env.unwrapped
+    model = inner.physics.model
+    door = inner._element_ids()["door_geoms"]
+    names = {mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, i) for i in np.flatnonzero(door)}
+    assert names == {C.DOOR_LEAF_GEOM, "wall_left", "wall_right", "wall_header"} | (
+        {C.DOOR_STOP_GEOM} if opening == "pull" else set()
+    )
+    env.close()
