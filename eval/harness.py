@@ -150,6 +150,7 @@ def _suite_setting(suite: str) -> dict[str, Any]:
         "door_distance",
         "lateral_offset",
         "ft_noise_std",
+        "opening",
     ):
         if name in dist.uniform:
             out[name] = {"uniform": list(dist.uniform[name])}

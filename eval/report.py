@@ -24,6 +24,7 @@ _PAPER_ROWS: tuple[tuple[str, str, str], ...] = (
     ("tool tip to door (m)", "door_distance", "not given"),
     ("robot offset from door centre (m)", "lateral_offset", "not given"),
     ("F/T force noise std (N)", "ft_noise_std", "not given (ATI Mini58)"),
+    ("opening", "opening", "push (pull doors: 'with some revisions on the trajectory planning', not shown)"),
 )
 
 
@@ -130,6 +131,21 @@ def results_markdown(results: Mapping[str, Any]) -> str:
         "Failures by phase (the phase the policy ended in)", results["failures_by_phase"], results["failures"]
     )
     lines += _counts("Failures by termination", results["failures_by_termination"], results["failures"])
+    by_opening = results.get("by_opening") or {}
+    if set(by_opening) - {"push"}:
+        rows = [
+            [
+                opening,
+                g["episodes"],
+                _rate(g["success_rate"], g["successes"], g["episodes"], g["success_ci95"]),
+                _rate(
+                    g["correct_outcome_rate"], g["correct_outcomes"], g["episodes"], g["correct_outcome_ci95"]
+                ),
+            ]
+            for opening, g in by_opening.items()
+        ]
+        lines += ["### By opening direction (the robot is not told it)", ""]
+        lines += _table(["opening", "episodes", "success", "correct outcome"], rows)
     lines += [f"A failure is {results['failure_definition']}.", ""]
 
     lines += ["## Estimation accuracy and forces", ""]

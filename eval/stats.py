@@ -136,7 +136,34 @@ def summarise(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         "wall_time_s": _stats(wall, ("median", "mean", "total")),
         "steps": _stats([float(r.get("steps") or 0) for r in records], ("median", "total")),
         "realtime_factor": (sum(sim) / sum(wall)) if sum(wall) > 0 else None,
+        "by_opening": _by_opening(records),
     }
+
+
+def _by_opening(records: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, Any]]:
+    """Episodes, successes and correct outcomes per opening direction, with Wilson intervals.
+
+    The direction is the scenario's ``opening``: ``"push"`` in records older than pull doors.
+    """
+    groups: dict[str, list[Mapping[str, Any]]] = {}
+    for r in records:
+        groups.setdefault(str((r.get("scenario") or {}).get("opening", "push")), []).append(r)
+    out: dict[str, dict[str, Any]] = {}
+    for opening in sorted(groups):
+        group = groups[opening]
+        n = len(group)
+        successes = sum(bool(r.get("is_success")) for r in group)
+        correct = sum(bool(r.get("correct_outcome")) for r in group)
+        out[opening] = {
+            "episodes": n,
+            "successes": successes,
+            "success_rate": successes / n,
+            "success_ci95": list(wilson_interval(successes, n)),
+            "correct_outcomes": correct,
+            "correct_outcome_rate": correct / n,
+            "correct_outcome_ci95": list(wilson_interval(correct, n)),
+        }
+    return out
 
 
 def _phase_peak_stats(records: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, float | int | None]]:

@@ -306,6 +306,27 @@ def test_eval_cli_four_episodes_two_workers(tmp_path: Path) -> None:
     assert _temp_files(out) == []  # every file was written atomically
 
 
+def test_results_by_opening_direction_on_the_mixed_suite(tmp_path: Path) -> None:
+    """``by_opening`` counts each direction's episodes from the records' scenarios; the report
+    shows the table only where a pull door is among them (a push-only report is unchanged)."""
+    out = tmp_path / "mixed"
+    argv = ["eval", "--policy", "scripted", "--suite", "mixed", "--episodes", "4", "--seed", "0"]
+    assert cli.main([*argv, "--workers", "1", "--out", str(out), "--max-steps", "20", "--no-progress"]) == 0
+    results = json.loads((out / "results.json").read_text())
+    openings = [r["scenario"]["opening"] for r in results["records"]]
+    assert set(openings) == {"push", "pull"}  # seeds 0-3 of `mixed` draw both
+    by_opening = results["by_opening"]
+    assert {k: v["episodes"] for k, v in by_opening.items()} == {o: openings.count(o) for o in set(openings)}
+    for opening, group in by_opening.items():
+        wins = sum(r["is_success"] for r in results["records"] if r["scenario"]["opening"] == opening)
+        assert group["successes"] == wins and group["success_ci95"][0] <= group["success_rate"]
+    assert results["suite_setting"]["opening"] == {"choice": ["push", "pull"]}
+    md = (out / "results.md").read_text()
+    assert "### By opening direction" in md and "| pull |" in md
+    paper = summarise([{**r, "scenario": {**r["scenario"], "opening": "push"}} for r in results["records"]])
+    assert set(paper["by_opening"]) == {"push"}
+
+
 def test_same_seed_same_episodes_whatever_the_workers(tmp_path: Path) -> None:
     kw: dict[str, Any] = {"max_steps": 150, "progress": False, "figures": False}
     a = evaluate("scripted", "paper", 2, 11, 1, tmp_path / "a", **kw)["records"]
