@@ -93,7 +93,8 @@ def run_episode(
         ``phase_timeline``, ``stop_requested``, ``stop_reason``, ``estimates``,
         ``ground_truth``, ``door_yaw_error_deg``, ``door_normal_error_deg``,
         ``handle_error_mm``, ``peak_tool_force_n``, ``peak_tool_force_by_phase_n``,
-        ``door_angle_max_rad``, ``sim_time_s``, ``wall_time_s``, ``steps``, ``error`` and,
+        ``door_angle_max_rad``, ``peak_leaf_body_force_n``, ``sim_time_s``, ``wall_time_s``,
+        ``steps``, ``error`` and,
         with ``record``, ``trace`` (see :class:`~eval.records.EpisodeRecord`).
     """
     t0 = time.perf_counter()
@@ -274,6 +275,8 @@ def _finish(rec: EpisodeRecord, ep: _Episode, t0: float) -> None:
     rec.final_phase = _ending_phase(rec.phase_timeline)
     if ep.info:
         rec.peak_tool_force_n = float(ep.info.get("peak_tool_force", 0.0))
+        leaf = ep.info.get("peak_leaf_body_force")  # None where the env does not report it
+        rec.peak_leaf_body_force_n = None if leaf is None else float(leaf)
         rec.sim_time_s = float(ep.info.get("sim_time", rec.sim_time_s))
     if ep.video is not None:
         try:

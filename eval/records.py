@@ -44,6 +44,7 @@ RECORD_KEYS: tuple[str, ...] = (
     "peak_tool_force_n",
     "peak_tool_force_by_phase_n",
     "door_angle_max_rad",
+    "peak_leaf_body_force_n",
     "sim_time_s",
     "wall_time_s",
     "steps",
@@ -81,6 +82,9 @@ class EpisodeRecord:
         peak_tool_force_n: the largest tool force of the episode.
         peak_tool_force_by_phase_n: phase -> the largest tool force of its steps.
         door_angle_max_rad: the largest door angle.
+        peak_leaf_body_force_n: the largest contact force of a pull door's leaf on the robot's
+            body and legs (0 at a push door; ``info["peak_leaf_body_force"]``; None where the
+            env does not report it).
         sim_time_s: simulated time.
         wall_time_s: wall-clock time of the episode.
         steps: env steps.
@@ -112,6 +116,7 @@ class EpisodeRecord:
     peak_tool_force_n: float | None = None
     peak_tool_force_by_phase_n: dict[str, float] = field(default_factory=dict)
     door_angle_max_rad: float | None = None
+    peak_leaf_body_force_n: float | None = None
     sim_time_s: float = 0.0
     wall_time_s: float = 0.0
     steps: int = 0

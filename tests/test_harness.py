@@ -321,6 +321,8 @@ def test_results_by_opening_direction_on_the_mixed_suite(tmp_path: Path) -> None
         wins = sum(r["is_success"] for r in results["records"] if r["scenario"]["opening"] == opening)
         assert group["successes"] == wins and group["success_ci95"][0] <= group["success_rate"]
     assert results["suite_setting"]["opening"] == {"choice": ["push", "pull"]}
+    # The scripted policy never opens a door: no leaf met the robot, and HexDoor-v0 says so.
+    assert all(r["peak_leaf_body_force_n"] == 0.0 for r in results["records"])
     md = (out / "results.md").read_text()
     assert "### By opening direction" in md and "| pull |" in md
     paper = summarise([{**r, "scenario": {**r["scenario"], "opening": "push"}} for r in results["records"]])
