@@ -10,6 +10,7 @@ import mujoco
 import numpy as np
 
 from hexdoor_env import constants as C
+from hexdoor_env.geometry import DEFAULT_GEOMETRY
 from hexdoor_env.physics import HexdoorPhysics
 from hexdoor_env.scene import build_scene
 
@@ -32,6 +33,22 @@ def settle(physics: HexdoorPhysics, seconds: float) -> None:
     """Step the simulation for ``seconds`` with the current controls."""
     for _ in range(round(seconds / physics.model.opt.timestep)):
         mujoco.mj_step(physics.model, physics.data)
+
+
+def stand_under_small_random_control(physics: HexdoorPhysics, segments: int) -> float:
+    """Hold the home stance with +-0.2 mm of random length targets, ``segments`` x 0.1 s.
+
+    Returns the largest closed-chain loop gap met (m).
+    """
+    rng = np.random.default_rng(0)
+    home = DEFAULT_GEOMETRY.home_lengths  # standing_physics builds the default robot
+    worst_gap = 0.0
+    for _ in range(segments):
+        physics.set_chain_length_targets(home + rng.uniform(-2e-4, 2e-4, size=home.shape))
+        for _ in range(100):
+            mujoco.mj_step(physics.model, physics.data)
+        worst_gap = max(worst_gap, physics.loop_gap())
+    return worst_gap
 
 
 def push_door_at(physics: HexdoorPhysics, point_world: np.ndarray, force_world: np.ndarray) -> None:

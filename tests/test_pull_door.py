@@ -30,7 +30,13 @@ from hexdoor_env.scenario import (
     pull_distribution,
 )
 from hexdoor_env.scene import DOOR_GAP, OPENINGS, PULL_HINGE_BACKSTOP, build_scene, scene_xml
-from tests.helpers import door_driver, settle, standing_physics, warnings_raised
+from tests.helpers import (
+    door_driver,
+    settle,
+    stand_under_small_random_control,
+    standing_physics,
+    warnings_raised,
+)
 
 SIDES = ("right", "left")
 PULL = -80.0  # N along world x at the handle: toward the robot
@@ -379,16 +385,9 @@ PULL_SCENES = [{}, {"handle_side": "left", "locked": True}]
 @pytest.mark.parametrize("door", PULL_SCENES, ids=["default", "left-locked"])
 def test_the_pull_scene_stands_under_small_random_control_without_warnings(door: dict[str, object]) -> None:
     physics = standing_physics(opening="pull", **door)
-    model, data = physics.model, physics.data
-    rng = np.random.default_rng(0)
-    home = DEFAULT_GEOMETRY.home_lengths
+    data = physics.data
     z0 = physics.body_height()
-    worst_gap = 0.0
-    for _ in range(30):  # 30 segments of 0.1 s
-        physics.set_chain_length_targets(home + rng.uniform(-2e-4, 2e-4, size=home.shape))
-        for _ in range(100):
-            mujoco.mj_step(model, data)
-        worst_gap = max(worst_gap, physics.loop_gap())
+    worst_gap = stand_under_small_random_control(physics, segments=30)
     assert warnings_raised(data) == {}
     assert abs(physics.body_height() - z0) < 5e-3 and worst_gap < 1e-4
     assert abs(physics.door_angle()) < 1e-5

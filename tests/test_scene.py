@@ -11,7 +11,14 @@ from hexdoor_env import constants as C
 from hexdoor_env.physics import HexdoorPhysics
 from hexdoor_env.ft_sensor import contact_wrench
 from hexdoor_env.scene import DoorParameters, build_scene
-from tests.helpers import door_driver, push_door_at, settle, standing_physics, warnings_raised
+from tests.helpers import (
+    door_driver,
+    push_door_at,
+    settle,
+    stand_under_small_random_control,
+    standing_physics,
+    warnings_raised,
+)
 
 SCENES = [
     {},
@@ -26,16 +33,9 @@ SCENES = [
 @pytest.mark.parametrize("door", SCENES, ids=[str(s) or "default" for s in SCENES])
 def test_scene_stands_5s_under_small_random_control_without_warnings(door: dict[str, object]) -> None:
     physics = standing_physics(**door)
-    model, data = physics.model, physics.data
-    rng = np.random.default_rng(0)
-    home = DEFAULT_GEOMETRY.home_lengths
+    data = physics.data
     z0 = physics.body_height()
-    worst_gap = 0.0
-    for _ in range(50):  # 50 segments of 0.1 s
-        physics.set_chain_length_targets(home + rng.uniform(-2e-4, 2e-4, size=home.shape))
-        for _ in range(100):
-            mujoco.mj_step(model, data)
-        worst_gap = max(worst_gap, physics.loop_gap())
+    worst_gap = stand_under_small_random_control(physics, segments=50)
     assert warnings_raised(data) == {}
     assert abs(physics.body_height() - z0) < 5e-3
     assert worst_gap < 1e-4
