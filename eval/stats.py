@@ -100,19 +100,11 @@ def estimation_errors(estimates: Mapping[str, Any], truth: Mapping[str, Any]) ->
 
 def summarise(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     """The summary statistics of a list of episode records (see :func:`eval.harness.evaluate`)."""
-    n = len(records)
-    successes = sum(bool(r.get("is_success")) for r in records)
-    correct = sum(bool(r.get("correct_outcome")) for r in records)
     failed = [r for r in records if not r.get("correct_outcome")]
     sim = [float(r.get("sim_time_s") or 0.0) for r in records]
     wall = [float(r.get("wall_time_s") or 0.0) for r in records]
     return {
-        "success_rate": successes / n if n else 0.0,
-        "successes": successes,
-        "success_ci95": list(wilson_interval(successes, n)),
-        "correct_outcome_rate": correct / n if n else 0.0,
-        "correct_outcomes": correct,
-        "correct_outcome_ci95": list(wilson_interval(correct, n)),
+        **_outcome_rates(records),
         "outcomes": dict(Counter(str(r.get("outcome")) for r in records).most_common()),
         "failures": len(failed),
         "failures_by_phase": dict(Counter(str(r.get("final_phase")) for r in failed).most_common()),
@@ -151,19 +143,23 @@ def _by_opening(records: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, Any
     out: dict[str, dict[str, Any]] = {}
     for opening in sorted(groups):
         group = groups[opening]
-        n = len(group)
-        successes = sum(bool(r.get("is_success")) for r in group)
-        correct = sum(bool(r.get("correct_outcome")) for r in group)
-        out[opening] = {
-            "episodes": n,
-            "successes": successes,
-            "success_rate": successes / n,
-            "success_ci95": list(wilson_interval(successes, n)),
-            "correct_outcomes": correct,
-            "correct_outcome_rate": correct / n,
-            "correct_outcome_ci95": list(wilson_interval(correct, n)),
-        }
+        out[opening] = {"episodes": len(group), **_outcome_rates(group)}
     return out
+
+
+def _outcome_rates(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """Successes and correct outcomes of ``records``: counts, rates (0.0 of none) and Wilson intervals."""
+    n = len(records)
+    successes = sum(bool(r.get("is_success")) for r in records)
+    correct = sum(bool(r.get("correct_outcome")) for r in records)
+    return {
+        "success_rate": successes / n if n else 0.0,
+        "successes": successes,
+        "success_ci95": list(wilson_interval(successes, n)),
+        "correct_outcome_rate": correct / n if n else 0.0,
+        "correct_outcomes": correct,
+        "correct_outcome_ci95": list(wilson_interval(correct, n)),
+    }
 
 
 def _phase_peak_stats(records: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, float | int | None]]:
