@@ -239,6 +239,8 @@ def _score(
     """Record how the finished episode ended and the errors of the policy's estimates."""
     reason = info.get("termination")
     rec.termination = reason
+    if reason == "force_limit":
+        rec.force_limit_by = str(info.get("force_limit_by") or "tool")  # envs without the key: the tool's
     rec.outcome = reason if terminated and reason is not None else TIMEOUT
     rec.is_success = bool(info["is_success"])
     rec.correct_outcome = bool(info["correct_outcome"])

@@ -29,6 +29,7 @@ RECORD_KEYS: tuple[str, ...] = (
     "scenario",
     "outcome",
     "termination",
+    "force_limit_by",
     "is_success",
     "correct_outcome",
     "final_phase",
@@ -66,6 +67,9 @@ class EpisodeRecord:
         scenario: the scenario the env drew (``info["scenario"]``).
         outcome: the termination reason, ``"timeout"`` or ``"crash"``.
         termination: the env's termination reason (``"crash"`` for a crash).
+        force_limit_by: for a ``force_limit`` termination, the limit that ended it: ``"tool"``
+            (the F/T sensor's) or ``"leaf"`` (a pull door's leaf on the body or a leg;
+            ``info["force_limit_by"]``); else None.
         is_success: the env's ``is_success``.
         correct_outcome: the env's ``correct_outcome`` (a safe stop is correct at a locked door).
         final_phase: the phase the policy ended in; a terminal ``"stopped"``/``"done"``
@@ -101,6 +105,7 @@ class EpisodeRecord:
     scenario: dict[str, Any] | None = None
     outcome: str = CRASH
     termination: str | None = None
+    force_limit_by: str | None = None
     is_success: bool = False
     correct_outcome: bool = False
     final_phase: str | None = None

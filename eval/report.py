@@ -131,6 +131,14 @@ def results_markdown(results: Mapping[str, Any]) -> str:
         "Failures by phase (the phase the policy ended in)", results["failures_by_phase"], results["failures"]
     )
     lines += _counts("Failures by termination", results["failures_by_termination"], results["failures"])
+    limits_by = results.get("force_limits_by") or {}
+    if set(limits_by) - {"tool"}:
+        lines += _counts(
+            "`force_limit` by the limit that ended it (tool: the F/T sensor; leaf: the door on the body"
+            " or a leg)",
+            limits_by,
+            sum(limits_by.values()),
+        )
     by_opening = results.get("by_opening") or {}
     if set(by_opening) - {"push"}:
         rows = [

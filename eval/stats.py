@@ -109,6 +109,8 @@ def summarise(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         "failures": len(failed),
         "failures_by_phase": dict(Counter(str(r.get("final_phase")) for r in failed).most_common()),
         "failures_by_termination": dict(Counter(str(r.get("outcome")) for r in failed).most_common()),
+        # Which limit ended the force_limit episodes: the tool's ("tool") or a pull leaf's ("leaf").
+        "force_limits_by": dict(Counter(filter(None, map(_force_limit_by, records))).most_common()),
         "crashes": sum(r.get("outcome") == CRASH for r in records),
         "door_yaw_error_deg": _stats(
             [r.get("door_yaw_error_deg") for r in records], ("mean", "median", "max")
@@ -145,6 +147,13 @@ def _by_opening(records: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, Any
         group = groups[opening]
         out[opening] = {"episodes": len(group), **_outcome_rates(group)}
     return out
+
+
+def _force_limit_by(record: Mapping[str, Any]) -> str | None:
+    """The limit that ended a ``force_limit`` episode (``"tool"`` in records older than the field)."""
+    if record.get("termination") != "force_limit":
+        return None
+    return str(record.get("force_limit_by") or "tool")
 
 
 def _outcome_rates(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:

@@ -194,7 +194,9 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
     the feet (deck, cabinet, skirt, a leg's struts or U joints; :meth:`HexdoorPhysics.leaf_body_force`),
     over the control ticks, and ``info["peak_leaf_body_force"]`` the episode's.  Both are exactly 0
     at a push door, which is not watched (its leaf meets only the deck, cabinet, tool and feet,
-    when the robot pushes it).
+    when the robot pushes it).  ``info["force_limit_by"]`` says which limit ended a
+    ``force_limit`` episode: ``"tool"`` (the F/T sensor's) or ``"leaf"`` (the leaf on the body
+    or a leg); ``""`` before that.
     ``info["correct_outcome"]`` is true for success on an openable door and for
     ``blocked`` on one this robot cannot open: locked, with a jammed handle, or with a closer
     that needs more push than the robot has (``Scenario.openable_by``).
@@ -233,6 +235,7 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
     - v0, addition: pull doors (``Scenario.opening``), ``info["leaf_body_force"]``,
       ``info["peak_leaf_body_force"]`` and ``leaf_force_limit`` (0 and unwatched at a push door,
       so every push-door episode is unchanged).
+    - v0, addition: ``info["force_limit_by"]`` (episodes unchanged).
     """
 
     metadata: dict[str, Any] = {"render_modes": ["human", "rgb_array"], "render_fps": 50}  # noqa: RUF012
@@ -338,6 +341,7 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
         self._watch_leaf = False  # a pull door: its leaf's force on the body and legs is watched
         self._step_leaf_force = 0.0
         self._peak_leaf_force = 0.0
+        self._force_limit_by = ""  # "tool" or "leaf": which limit ended the episode
 
     # ------------------------------------------------------------------
     # Gymnasium API
@@ -360,6 +364,7 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
         self._watch_leaf = self.scenario.opening == "pull"
         self._step_leaf_force = 0.0
         self._peak_leaf_force = 0.0
+        self._force_limit_by = ""
         self._terminated_reason: str | None = None
         physics = self._physics()
         self._prev_door_angle = physics.door_angle()
@@ -460,12 +465,14 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
                 raw_peak_norm = norm
                 raw_peak = (fx, fy, fz)
             if norm > screen and self._true_tool_force() > self.force_limit:
+                self._force_limit_by = "tool"
                 return "force_limit", raw_peak, touched
             if watch_leaf:
                 leaf = physics.leaf_body_force()
                 if leaf > leaf_peak:
                     self._step_leaf_force = leaf_peak = leaf
                 if leaf > leaf_limit:
+                    self._force_limit_by = "leaf"
                     return "force_limit", raw_peak, touched
             dx, dy, dz = fx - fx0, fy - fy0, fz - fz0
             if not touched and math.sqrt(dx * dx + dy * dy + dz * dz) > rise_limit:
@@ -736,6 +743,7 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
             "step_peak_tool_force": step_peak,
             "leaf_body_force": self._step_leaf_force,
             "peak_leaf_body_force": self._peak_leaf_force,
+            "force_limit_by": self._force_limit_by,
             "ft_saturated": bool(self._saturated),
             "loop_gap": physics.loop_gap() if loop_gap is None else loop_gap,
             "gait_steps": self.controller.gait.steps_taken,

@@ -272,7 +272,7 @@ def test_pushing_the_latched_door_ends_in_force_limit_without_explosion() -> Non
         assert np.all(np.isfinite(obs))
         if terminated:
             break
-    assert info["termination"] == "force_limit"
+    assert info["termination"] == "force_limit" and info["force_limit_by"] == "tool"
     assert info["peak_tool_force"] > env.force_limit
     assert np.isfinite(info["peak_tool_force"]) and not info["sim_unstable"]
     assert info["door_angle"] < 0.01  # the latch held

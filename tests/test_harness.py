@@ -34,6 +34,7 @@ from eval.harness import (
     summarise,
     wilson_interval,
 )
+from eval.report import results_markdown
 from hexdoor_env import fastpath
 from policies.scripted import ScriptedPolicy
 
@@ -327,6 +328,18 @@ def test_results_by_opening_direction_on_the_mixed_suite(tmp_path: Path) -> None
     assert "### By opening direction" in md and "| pull |" in md
     paper = summarise([{**r, "scenario": {**r["scenario"], "opening": "push"}} for r in results["records"]])
     assert set(paper["by_opening"]) == {"push"}
+    # Which limit ended each force_limit: counted in the summary, a table in the report only
+    # where a leaf's limit is among them.
+    assert all(r["force_limit_by"] is None for r in results["records"] if r["termination"] != "force_limit")
+    assert "by the limit that ended it" not in md
+    limited = [
+        {**r, "termination": "force_limit", "outcome": "force_limit", "force_limit_by": by}
+        for r, by in zip(results["records"], ("tool", "leaf", "leaf", None), strict=True)
+    ]
+    split = summarise(limited)
+    assert split["force_limits_by"] == {"tool": 2, "leaf": 2}  # a record without the field: the tool's
+    md_split = results_markdown({**results, **split})
+    assert "`force_limit` by the limit that ended it" in md_split and "| leaf | 2 | 50.0 % |" in md_split
 
 
 def test_same_seed_same_episodes_whatever_the_workers(tmp_path: Path) -> None:

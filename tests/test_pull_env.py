@@ -80,6 +80,7 @@ def test_a_pull_leaf_pressed_on_a_leg_is_measured_and_past_250_n_stops_the_episo
     env = _env()
     _, info = env.reset(seed=0, options={"scenario": LEG_FIRST})
     assert info["leaf_body_force"] == 0.0 and info["peak_leaf_body_force"] == 0.0
+    assert info["force_limit_by"] == ""
     assert env.leaf_force_limit == DEFAULT_LEAF_FORCE_LIMIT == 250.0
     _place_leaf(env, 38.3)  # 0.2 deg short of the strut
     # 20 N m against the closer's 12.3 N m and the hinge's 0.5 N m friction: the leaf comes to
@@ -108,6 +109,7 @@ def test_a_pull_leaf_pressed_on_a_leg_is_measured_and_past_250_n_stops_the_episo
         last = force
         assert torque < 400.0
     assert info["termination"] == "force_limit" and not info["is_success"]
+    assert info["force_limit_by"] == "leaf"
     assert force > DEFAULT_LEAF_FORCE_LIMIT
     assert float(info["peak_leaf_body_force"]) == pytest.approx(force)  # type: ignore[arg-type]
     assert float(info["step_peak_tool_force"]) < 10.0  # type: ignore[arg-type]  # not the tool's limit
