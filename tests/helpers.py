@@ -83,7 +83,11 @@ def door_driver(physics: HexdoorPhysics) -> Callable[[float, float, float], floa
 
 
 def tiny_guarded_training(
-    log_folder: Path, *, hyperparams: dict[str, Any] | None = None, env_kwargs: dict[str, Any] | None = None
+    log_folder: Path,
+    *,
+    hyperparams: dict[str, Any] | None = None,
+    env_kwargs: dict[str, Any] | None = None,
+    seed: int = 0,
 ) -> Any:
     """A 16-move PPO run on the guarded handle search (1 env, 4-move episodes, 3 s horizon)."""
     from hexdoor_env.guarded_envs import GUARDED_LOCATE_HANDLE_ID
@@ -103,5 +107,6 @@ def tiny_guarded_training(
             env_kwargs={"horizon_steps": 150, **(env_kwargs or {})},
             max_episode_steps=4,
             progress=False,
+            seed=seed,
         )
     )

@@ -225,3 +225,21 @@ def test_residual_ppo_trains_with_two_workers_and_runs_as_a_policy(tmp_path: Pat
         """
     )
     assert "ok" in out
+
+
+def test_the_same_seed_trains_the_same_weights(tmp_path: Path) -> None:
+    """A training run is a function of its seed: the same weights bit for bit, another seed others."""
+    import torch
+    from stable_baselines3 import PPO
+
+    from tests.helpers import tiny_guarded_training
+
+    seeds = {"a": 3, "b": 3, "c": 4}
+    runs = [tiny_guarded_training(tmp_path / name, seed=seed) for name, seed in seeds.items()]
+    weights = [PPO.load(run.model_path, device="cpu").policy.state_dict() for run in runs]
+    assert weights[0].keys() == weights[1].keys()
+    assert all(torch.equal(weights[0][k], weights[1][k]) for k in weights[0])
+    assert not all(torch.equal(weights[0][k], weights[2][k]) for k in weights[0])
+    monitors = [next((run.run_dir / "monitor").glob("train_*.monitor.csv")).read_text() for run in runs]
+    strip = [[line.split(",")[:2] for line in text.splitlines()[2:]] for text in monitors]  # reward, length
+    assert strip[0] == strip[1]
