@@ -18,6 +18,14 @@ then, in its ``locate_handle`` phase:
   contacts are the expert's E', F and G of Eq. (17): the body positions at the pulses give the
   handle's estimate as the expert computes it (:meth:`ExpertPolicy._handle_found`), and the
   expert turns the handle, opens the door and walks through.  No ground truth is read.
+* a drop that landed within :data:`LEVER_OFFSET_MIN` of the neck (along the lever, from the
+  neck's pulse F to the drop's G) is taken again where the expert drops,
+  ``ExpertParams.lever_backoff`` from the neck: the rod lifts 2 cm, slides along the lever and
+  drops until a pulse, and that pulse is G.  The training env's turning pose accepts the rod
+  anywhere on the lever from 22 mm off the handle axis, but the expert's turn (Eq. 18) from
+  beside the neck meets its end-stop force before the lever moves (measured on
+  ``models/locate_handle_guarded_ppo_time``, seeds 8001 and 8006: drops 0-1 mm from F, the
+  "turn" stopped after 15 deg with the handle at rest, ``door_blocked``).
 
 The searcher gets at most the registered 60 decisions and the expert's phase timeout; then the
 episode ends ``handle_not_found`` as the expert's own search would.
@@ -44,6 +52,7 @@ from hexdoor_env.guarded_envs import (
     GUARDED_LOCATE_HANDLE_ID,
     MAX_DECISIONS,
     SEARCH_BOXES,
+    SPEEDS,
     GuardedMoveEnv,
     decode_action,
 )
@@ -62,6 +71,13 @@ __all__ = ["GuardedHybridPolicy", "searcher_settings"]
 FloatArray = NDArray[np.float64]
 
 _LATERAL = ("right", "left")
+
+#: m, the least distance along the lever from the neck's pulse (F) to the drop's (G) that the
+#: expert turns from; closer drops are taken again at ``ExpertParams.lever_backoff`` (module
+#: docstring).  The expert's own search drops at 50 mm; the scripted searcher 48 mm.
+LEVER_OFFSET_MIN = 0.035
+#: m, how far the rod lifts off the lever before it slides along it.
+_LIFT = 0.02
 
 
 def searcher_settings(env_kwargs: dict[str, Any]) -> dict[str, Any]:
@@ -150,8 +166,48 @@ class GuardedHybridPolicy(ExpertPolicy):
             if found is not None:
                 side, face, neck, lever = found
                 self.estimates["learned_search_moves"] = decision + 1
+                lever = yield from self._onto_the_lever(moves, memory, side, neck, lever, right)
                 self._handle_found(side, face, neck, lever, right, up)
                 return
+        raise _Stop("handle_not_found")
+
+    def _onto_the_lever(
+        self,
+        moves: GuardedMoveController,
+        memory: SearchMemory,
+        side: float,
+        neck: FloatArray,
+        lever: FloatArray,
+        right: FloatArray,
+    ) -> Script:
+        """G, taken again at the expert's offset from the neck if the drop landed beside it.
+
+        Returns the body position at the lever pulse the expert turns from (``lever`` itself
+        when it is at least :data:`LEVER_OFFSET_MIN` along the lever from ``neck``).
+
+        Raises:
+            _Stop: ``handle_not_found`` if neither the drop at the new place nor one back at the
+                old place meets the lever.
+        """
+        along = float((neck - lever) @ (side * right))  # the lever runs against the sweep
+        self.estimates["lever_offset_from_neck"] = along
+        if along >= LEVER_OFFSET_MIN:
+            return lever
+        slide = self.params.lever_backoff - along
+        self.estimates["lever_redrop_slide"] = slide
+        toward = 0 if side < 0 else 1  # DIRECTIONS: 0 right, 1 left, 2 up, 3 down
+        lift = _LIFT
+        for index in (toward, 1 - toward):  # along the lever; failing that, back to where it was
+            up_move = GuardedMove(DIRECTIONS[2].copy(), lift, SPEEDS[1])
+            yield from self._guarded_move(moves, memory, up_move)
+            yield from self._guarded_move(
+                moves, memory, GuardedMove(DIRECTIONS[index].copy(), slide, SPEEDS[1])
+            )
+            down = GuardedMove(DIRECTIONS[3].copy(), 3 * _LIFT, SPEEDS[0])
+            drop: MoveResult = yield from self._guarded_move(moves, memory, down)
+            if drop.outcome == "pulse":
+                return drop.contact_position
+            lift = max(drop.travelled, ARRIVE_TOLERANCE)  # back up to the height it slid at
         raise _Stop("handle_not_found")
 
     def _guarded_move(self, moves: GuardedMoveController, memory: SearchMemory, move: GuardedMove) -> Script:

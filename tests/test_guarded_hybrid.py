@@ -13,7 +13,7 @@ from eval.cli import main as hexdoor_main
 from eval.harness import run_episode
 from eval.loading import load_policy
 from hexdoor_env.guarded_moves import MoveResult
-from policies.guarded_hybrid import GuardedHybridPolicy, _lever_contacts
+from policies.guarded_hybrid import LEVER_OFFSET_MIN, GuardedHybridPolicy, _lever_contacts
 
 SHIPPED = Path(__file__).resolve().parents[1] / "models" / "locate_handle_guarded_ppo"
 
@@ -57,6 +57,21 @@ def test_the_scripted_searcher_in_the_full_task_opens_the_door() -> None:
     )  # touch, back, sweep, drop (+ the search's own)
     phases = [phase for _, phase in rec["phase_timeline"]]
     assert phases.index("locate_handle") < phases.index("open_door") < phases.index("walk_through")
+
+
+def test_a_drop_beside_the_neck_is_taken_again_where_the_expert_turns_from() -> None:
+    """The PPO searcher drops right beside the neck (0-1 mm from F along the lever); without the
+    re-drop the expert's turn met its end stop at 15 deg with the handle at rest (door_blocked)."""
+    model = Path(__file__).resolve().parent.parent / "models" / "locate_handle_guarded_ppo_time"
+    rec = run_episode(
+        "policies.guarded_hybrid:GuardedHybridPolicy", "paper", 8006, policy_kwargs={"model": str(model)}
+    )
+    assert rec["outcome"] == "success", rec["error"] or rec["stop_reason"]
+    estimates = rec["estimates"]
+    assert estimates["lever_offset_from_neck"] < LEVER_OFFSET_MIN  # the searcher's drop, by the neck
+    assert estimates["lever_redrop_slide"] == pytest.approx(0.05 - estimates["lever_offset_from_neck"])
+    assert rec["handle_error_mm"] is not None and rec["handle_error_mm"] <= 10.0
+    assert rec["peak_tool_force_n"] < 250.0
 
 
 def test_a_model_of_another_env_or_observation_is_refused(tmp_path: Path) -> None:
