@@ -57,18 +57,15 @@ WALK_INSET_MAX = 0.06  # m, largest ExpertParams.walk_inset
 class ExpertParams:
     """Every threshold, distance and speed the paper leaves open (SI units).
 
-    Forces are components of the observed wrench (the environment on the tool, RCS).
+    Forces are components of the observed wrench (the environment on the tool, RCS).  Why each
+    value, with the measurements that chose it: ``docs/expert_parameters.md``.
     """
 
-    # m/s, free moves (a full-scale action moves the body at 0.10 m/s).  0.095 with a first touch at
-    # 0.06 saved 6.6 % of the paper suite's time but raised the `wide` suite's peak forces (two
-    # episodes over 200 N, one force_limit, in seeds 3030-3099): docs/tried.md, CHANGELOG.md.
-    travel_speed: float = 0.08
-    # m/s, guarded moves towards a contact: touches B and C of locate-door, the handle search's door
-    # touches, the drop onto the lever and the push that opens the door.  These can meet a latched
-    # or locked leaf: at 0.05 m/s, 6 of the 20 `blocked` doors (seeds 2000-2019) ended in
-    # force_limit (253-266 N), at 0.03 none did.  (B and C alone at 0.05 were safe there, but their
-    # short pulses then fell mid-swing, where HexDoorLocateDoor-v0's touch detector missed them.)
+    # Each value's reason and the measurements behind it: docs/expert_parameters.md.
+    travel_speed: float = 0.08  # m/s, free moves (a full-scale action moves the body at 0.10 m/s)
+    # m/s, guarded moves towards a contact (touches B and C, the door touches of the handle search,
+    # the drop onto the lever, the opening push): slow enough that a latched or locked leaf stops it
+    # below the force limit.
     touch_speed: float = 0.03
     first_touch_speed: float = 0.04  # m/s, touch A of locate-door, where the door distance is unknown
     turn_rate: float = 0.20  # rad/s, body rotation while aligning
@@ -76,51 +73,36 @@ class ExpertParams:
     rotation_gain: float = 2.0  # 1/s, P gain of the orientation loop
     position_tolerance: float = 0.004  # m, a free move has arrived
     rotation_tolerance: float = 0.004  # rad
-    # N, a force pulse against the motion (paper: "force pulse").  3.5 N, not 6: a latched door
-    # gives its bolt play (~1 mm) at 4-6 N, and a first touch that misses it meets the strike
-    # at full speed (seed 1041 of the paper suite: 252-263 N, force_limit); 3.5 N is still
-    # 11 sigma of the paper suite's 0.3 N sensor noise.
+    # N, a force pulse against the motion (paper: "force pulse"), below the latch's bolt play.
     touch_force: float = 3.5
     tare_steps: int = 10  # steps held still at the start: the F/T bias and noise are measured
-    # Steps the tare goes on to when the measured noise sets the pulse threshold.  Ten readings
-    # estimate a std to about +-22 % and a bias to a third of the std: on `wide` seed 3082 (noise
-    # 1.77 N) they gave 1.28 N and a bias 0.6 N off, and touch A fired on noise 9 cm from the door.
-    noisy_tare_steps: int = 50
+    noisy_tare_steps: int = 50  # steps the tare goes on to when the measured noise sets the threshold
     noise_sigmas: float = 5.0  # the pulse threshold is at least this many measured noise stds
     # m/s, most speed of a guarded move while a tripod is in the air or has just landed (0: stop
-    # and wait).  A body stopped mid-swing leaves the landed tripod ahead of it, and the gait
-    # re-centres it with a third swing.  The default (= travel_speed) does not slow down: with
-    # the elliptic contacts and the gait hold a swing's jolt no longer needs it, and the old
-    # 0.01 m/s cost 18 % of the episode time (CHANGELOG.md, the measurement log).
+    # and wait); the default (= travel_speed) does not slow down.
     swing_speed: float = 0.08
     confirm_steps: int = 60  # most steps a weak pulse felt mid-swing is held for, to confirm it
-    # The pulse rule of every guarded move.  A tripod landing jolts the tool by up to ~7 N for a
-    # step or two, so a pulse counts at once only with all feet stood ``settled_steps`` steps, or
-    # when the wrench scaled by ``strong_pulse_scale`` (0.4: 2.5x the threshold) already crosses
-    # it; a weaker one must last ``weak_pulse_steps`` steps and then be confirmed standing.
+    # The pulse rule of every guarded move: a pulse counts at once only with all feet stood
+    # ``settled_steps`` steps, or when the wrench scaled by ``strong_pulse_scale`` already crosses
+    # the threshold; a weaker one must last ``weak_pulse_steps`` steps and be confirmed standing.
     settled_steps: int = 4
     strong_pulse_scale: float = 0.4
     weak_pulse_steps: int = 2
-    # Steps after a landing during which a guarded approach slows to ``swing_speed`` (a swing
-    # shakes the body, and the shake against a rigid contact reads hundreds of newtons).
+    # Steps after a landing during which a guarded approach slows to ``swing_speed``.
     swing_slow_steps: int = 3
     # 1/s, how fast the ``fast_for`` stretch of a guarded move slows to its speed before it ends.
     fast_slowdown_gain: float = 2.0
     first_touch_max: float = 1.2  # m, give up finding the door after this forward travel
     # |F| above ``guard_force`` for ``guard_steps`` steps in a row ends a free or guarded move with
     # a safe stop (unexpected_contact): a contact the move does not expect or its pulse axis does
-    # not see, such as the rod caught behind a high lever by the back-off after touch A (a handle
-    # at 1.063 m: 150-190 N for 0.5 s, then 252 N and force_limit).  Steps in a row, because a
-    # swing's jolt against a contact is brief and can be large (the `blocked` suite's phases
-    # before the turn peak at up to 164 N).
+    # not see.
     guard_force: float = 120.0  # N
     guard_steps: int = 5
     backoff_lateral: float = 0.15  # m, O' is this far left of A (and as far back: Eq. 8)
     touch_raise: float = 0.10  # m, body raised for touches A, B: the rod clears the lever band
     backoff_down: float = 0.20  # m, O'' is this far below B (and as far back): rod under the band
-    # deg, the most door pitch Eqs (9)-(13) may give; more is taken for a touch on a lever (C's
-    # rod top meets levers below ~0.96 m: 19.5 deg from one 8.7 cm short; B's rod bottom meets
-    # levers above ~1.05 m) and the door is taken as plumb.  The suites' pitches stay within 1.46 deg.
+    # deg, the most door pitch Eqs (9)-(13) may give; more is taken for a touch on a lever and the
+    # door is taken as plumb.
     max_door_pitch_deg: float = 5.0
     align_tool_clearance: float = 0.10  # m, tool tip to door plane after aligning
     gap_backoff: float = 0.02  # m, back-off after touching the door: rod centre ~3 cm off the face
@@ -128,37 +110,24 @@ class ExpertParams:
     search_speed: float = 0.08  # m/s, sideways guarded move in the door-lever gap
     search_range: float = 0.85  # m, sideways search limit from the aligned start in each direction
     # m, the body's lift above the aligned start for each search pass; a pass runs only when the
-    # ones before found nothing.  From the home height the horizontal rod clears the levers of
-    # handles up to ~1.04 m; above, it meets them side-on and the neck is never felt (1 of 8
-    # doors with handles at 1.04-1.069 m opened).  4.5 cm up the rod spans 1.005-1.105 m.
+    # ones before found nothing (4.5 cm up, the rod spans 1.005-1.105 m).
     search_lifts: tuple[float, ...] = (0.0, 0.045)
     # m, the reach of a far pass at the first lift, run last, when every pass to ``search_range``
-    # found nothing: from ``search_range`` out to this, on each side.  Wide doors with the robot
-    # off centre put handles 0.90-1.23 m from the start (10 of 24 `broad` doors ended
-    # handle_not_found at 0.85 m).  At or below ``search_range``: no far pass.
+    # found nothing: from ``search_range`` out to this, on each side (none at or below it).
     search_range_far: float = 1.35
-    # m, the reach of an outer pass at the first lift, run after the far pass found nothing: from
-    # ``search_range_far`` out to this, on each side.  From anywhere in front of the widest door
-    # the scenario accepts (2.0 m) its handle is within 1.95 m.  On `envelope` seeds 0-23 it found
-    # 6 of the 8 handles 1.5-2.24 m away that ended handle_not_found or door_lost before (one
-    # lies beyond 2.0 m, one is high).  At or below the far reach: no outer pass.
+    # m, the reach of an outer pass after the far pass: from ``search_range_far`` out to this, on
+    # each side; in front of the widest door the scenario accepts (2.0 m) the handle is within 1.95 m.
     search_range_outer: float = 2.0
-    # m, before the far pass leaves the door-lever gap where a sweep ended without a neck, the
-    # tool slides back along the door this far (over door it has just swept): a lever whose neck
-    # lies just past the sweep's end can have its tip (the model's levers: 13 cm) over the tool,
-    # and backing straight out caught the rod behind it (4 of 10 far passes, 160-197 N).
+    # m, before the far pass leaves the door-lever gap where a sweep ended without a neck, the tool
+    # slides back along the door this far, clear of a lever whose tip may lie over it.
     gap_exit_slide: float = 0.16
     lever_backoff: float = 0.05  # m, FG': back from the neck contact, shorter than a lever
-    # m, downward search depth before "no handle here".  From the home height the horizontal rod
-    # must come down onto the lever top of the lowest handle the scenario accepts (0.942 m: 9.7 cm);
-    # with 0.07 m 10 of 12 seeds with handles at 0.942-0.96 m ended handle_not_found, with 0.11 m
-    # they opened.
+    # m, downward search depth before "no handle here": onto the lever top of the lowest handle
+    # the scenario accepts.
     drop_max: float = 0.11
     rod_radius: float = DEFAULT_GEOMETRY.tool_rod_radius  # m, the robot knows its tool
     # m above the floor, the heights a handle estimate may have: the lever handles this tool can
-    # work (0.942-1.069 m) with 2 cm to spare.  An estimate outside came from contacts that were
-    # not a neck and a lever (a low lever met by touch C tilts the door plane 19.5 deg, and the
-    # "handle" came out 0.73 m high): handle_not_found rather than a turn.
+    # work (0.942-1.069 m) with 2 cm to spare; outside, handle_not_found rather than a turn.
     handle_band: tuple[float, float] = (0.92, 1.09)
     handle_neck_radius: float = 0.012  # m, assumed typical lever handle (Eq. 17 offsets)
     handle_lever_radius: float = 0.011  # m, assumed typical lever handle
@@ -166,24 +135,16 @@ class ExpertParams:
     # (escutcheon) instead of the door face: assumed rose radius 0.03 m + rod radius + margin.
     rose_clearance: float = 0.045
     turn_speed: float = 0.03  # m/s along the arc of Eq. (18)
-    # rad of the estimated arc, give up turning beyond this: the model's stop is at 0.8 rad of handle
-    # turn, which the arc about the estimated axis measures as 53.8-56.4 deg (0.94-0.98 rad) on the
-    # paper suite; 1.2 rad leaves room for handles whose axis the estimate places less well.
-    turn_max_angle: float = 1.2
+    turn_max_angle: float = 1.2  # rad of the estimated arc, give up turning beyond this
     end_stop_force: float = 42.0  # N, |(F_x, F_y)| that means the handle reached its end stop
-    # The turn is believed only if it looks like a lever turning.  A handle that meets the end-stop
-    # force before ``turn_min_angle`` of arc has not turned (jammed, or the tool is on something
-    # rigid): door_blocked.  Over the second half of the arc a lever's return spring pushes back
-    # (the model's: 2 N m/rad from 0.5 rad of preload, 14-37 N at the rod's 7 cm; 32.5-34.4 N on
-    # the paper suite): a median in-plane force under ``turn_spring_force``, checked at every step
-    # from ``turn_min_angle`` on and at the end stop, means the tool sweeps the arc through air
-    # beside a handle it mistook (low handles: 2 of 12 seeds "turned" 56-61 deg at 0-5 N, then
-    # pushed a latched door at 217-231 N until the walk-through timed out): handle_not_turned.
+    # The turn is believed only if it looks like a lever turning: the end-stop force before
+    # ``turn_min_angle`` of arc means the handle did not turn (door_blocked); a median in-plane
+    # force under ``turn_spring_force`` over the arc's second half means no return spring pushed
+    # back, the tool beside a handle it mistook (handle_not_turned).
     turn_min_angle: float = 0.35  # rad of the estimated arc (a real turn: 0.8 rad stop, ~0.95 estimated)
     turn_spring_force: float = 8.0  # N, least median in-plane force over the arc's second half
-    # N, least median in-plane force while pushing: the rod holds the lever down against its spring
-    # (35-75 N on the paper's door); less means the lever is no longer held and the latch may
-    # still hold the door shut: door_blocked before any walk-through.
+    # N, least median in-plane force while pushing: less means the lever is no longer held and the
+    # latch may still hold the door shut (door_blocked before any walk-through).
     push_hold_force: float = 10.0
     press_depth: float = 0.006  # m, the arc target sits this far inside the lever (keeps contact)
     push_distance: float = (
@@ -193,28 +154,18 @@ class ExpertParams:
     release_height: float = 0.08  # m, h of Eq. (19): over the handle top
     door_hold_speed: float = 0.012  # m/s, forward creep that keeps the tool on the door (Eq. 20)
     door_side_speed: float = 0.06  # m/s, moves along the door with the tool on it (Eqs 19-20)
-    # m/s through the doorway, pushing the leaf: at 0.095 a stiff `wide` closer (seed 3006,
-    # 33.5 N m/rad) met 193 N instead of 99 N.
-    walk_speed: float = 0.08
+    walk_speed: float = 0.08  # m/s through the doorway, pushing the leaf
     walk_tool_clearance: float = 0.03  # m, tool tip above the lever top while walking through
-    # m, the most the body rises above its start height for the walk-through: the paper and wide
-    # suites' handles need up to 0.122 m; higher handles (1.05-1.069 m would need 0.14-0.16 m) walked
-    # through at 256-259 N (force_limit) or timed out, the legs near the ends of their strokes.
-    # Over those the tool's clearance above the lever shrinks instead.
+    # m, the most the body rises above its start height for the walk-through; over it the tool's
+    # clearance above the lever shrinks instead.
     max_walk_lift: float = 0.135
-    # m, Eq. (20) with an inset: the robot's handle-side edge ends this far beyond the handle, towards
-    # the leaf's free edge (doors put the handle 6-7 cm in from it; the model's backset is 6.5 cm).
-    # The hinge side gets as much more room.  On a door barely wider than the robot the middle
-    # hinge-side leg has to push the leaf open near the hinge, where its leverage is poorest: with
-    # Eq. (20) as printed (0), the five `wide` doors of seeds 3000-3099 whose walk-through met
-    # 150-291 N (one `force_limit`) met 81-96 N with 3 cm (CHANGELOG.md, walk_inset).
+    # m, Eq. (20) with an inset: the robot's handle-side edge ends this far beyond the handle,
+    # towards the leaf's free edge, and the hinge side gets as much more room.
     walk_inset: float = 0.03
     walk_margin: float = 0.45  # m, extra forward walk past Eq. (21)'s distance (unknown wall thickness)
     # The door must yield to the walk-through's push: a body that advances less than
     # ``door_yield_distance`` towards the door in any ``door_yield_time`` of the walk-through
-    # pushes a leaf it cannot move, and stops (door_too_heavy).  The creep of Eqs (19)-(20) alone
-    # advances 4.8 cm in 4 s.  On an `envelope` door whose closer needed 213 N the body stood
-    # still at 120-124 N for 65 s until a jolt reached 250 N (force_limit).
+    # pushes a leaf it cannot move, and stops (door_too_heavy).
     door_yield_time: float = 4.0  # s
     door_yield_distance: float = 0.01  # m
     phase_timeout: dict[str, float] = field(
