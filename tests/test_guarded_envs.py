@@ -389,14 +389,15 @@ def test_training_with_the_staged_curriculum_sets_the_start_stages(tmp_path) -> 
     result = tiny_guarded_training(tmp_path)
     config = yaml.safe_load((result.run_dir / "config.yml").read_text())
     assert config["curriculum"]["staged"] == 1.0 and config["curriculum"]["advance_at"] == 0.8
+    assert config["curriculum"]["level"] == 1.0  # the yml's recipe starts in the gap
     with (result.run_dir / "progress.csv").open() as f:
         rows = list(csv.DictReader(f))
     levels = [float(r["curriculum/level"]) for r in rows if r.get("curriculum/level")]
-    # Fewer than a window (20) of episodes: the curriculum stays at its first level, at the neck.
-    assert levels and levels[-1] == 0.0
+    # Fewer than a window (20) of episodes: the curriculum stays at its first level, in the gap.
+    assert levels and levels[-1] == 1.0
     with next((result.run_dir / "monitor").glob("train_*.monitor.csv")).open() as f:
         rows = list(csv.DictReader(line for line in f if not line.startswith("#")))
     stages = [int(r["start_stage"]) for r in rows]
     # SB3 resets the envs before the callback runs: the first episode is the task's own start.
     assert stages[0] == START_STAGES.index("own") and len(stages) > 1
-    assert set(stages[1:]) == {0}
+    assert set(stages[1:]) <= {0, 1}  # level 1: in the gap, or the stage before it (at the neck)

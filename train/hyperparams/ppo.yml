@@ -54,44 +54,42 @@ HexDoor-v0:
   gamma: 0.998
 
 # Decision-level handle search (hexdoor_env/guarded_envs.py): one step is one guarded move, an
-# episode tens of steps.  Small rollouts (128 moves per update with 2 workers), a learning rate
-# between the 3e-4 that barely moved the policy in 1152 moves and the 2e-3 (20 epochs, no entropy
-# bonus) that collapsed it after 5000 (docs/learning.md), a short discount over moves.  Training episodes are cut at 90 s of simulated time and 12 moves (the expert needs 8-81 s); evaluation uses the registered 240 s.
-# The starts of training episodes follow the curriculum below; evaluations use the task's own.
+# episode tens of steps.  The recipe of models/locate_handle_guarded_ppo_below (run 25 of
+# docs/learning.md, which gives each setting's measured reason and what was tried instead).
+# Training episodes are cut at 90 s of simulated time and 12 moves; evaluations use the
+# registered 240 s and the task's own start.
 HexDoorLocateHandleGuarded-v0:
   <<: *default
-  n_timesteps: 10240
-  n_steps: 64
+  policy: mirror  # train/mirror.py: the two handle sides are mirror images
+  n_timesteps: 9216
+  n_steps: 64  # 128 moves per update with 2 workers
   batch_size: 64
   n_epochs: 20
   gamma: 0.95
   gae_lambda: 0.9
   learning_rate: 2.0e-3
-  # Run 6's settings (docs/learning.md): the runs that added an entropy bonus, the search box
-  # or reversal starts (8-10) learned less; run 11 with these learned as run 6 did.
   ent_coef: 0.0
   max_episode_steps: 12
   env_kwargs:
     horizon_steps: 4500
-    # The searcher's features and the tared wrench only: the 49 proprioceptive floats vary from
-    # move to move and cost a small-data learner its signal.
+    # The searcher's features and the tared wrench only (not the 49 proprioceptive floats).
     base_observation: false
     contact_history: 2
     search_box: null
-    easy_reversal: 0.0
-    # Success and the time cost only: the shaping term (the tool's distance to the turning pose)
-    # pulls a policy in the gap forward and down, off the lever's height, and a sweep from there
-    # feels no neck (run 14: 1 of 267 in-gap starts succeeded with it, docs/learning.md).
-    w_goal: 0.0
+    easy_reversal: 0.5  # half the in-gap starts first sweep the wrong way
+    stage_handle_distance: [0.2, 1.5]  # the task's handle distances in every start stage
+    # Shaping toward the turning pose in the lever's plane, plus the depth below it.
+    w_goal: 10.0
+    goal_metric: below
   policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]))"
-  # A reverse curriculum over the env's start stages, one decision at a time (train/curriculum.py,
-  # staged): without a curriculum PPO met no success in 52 episodes; with one jump from the gap to
-  # the task's own start (two decisions more) runs 6 and 11 fell from 65 % to 15-27 %.
+  # A staged reverse curriculum over the env's start stages (train/curriculum.py), from the
+  # in-gap stage (level 1).
   curriculum:
     staged: true
     focus: 0.6
     advance_at: 0.8
     window: 20
+    level: 1
 
 HexDoorLocateDoorGuarded-v0:
   <<: *default
