@@ -170,16 +170,27 @@ def _normalize_kwargs(entry: dict[str, Any], algo_kwargs: dict[str, Any]) -> dic
     return kwargs
 
 
+def _policy_name(entry: dict[str, Any]) -> str:
+    """The policy a clone is built as: the yml entry's, but ``MlpPolicy`` for ``policy: mirror``.
+
+    The mirror-symmetric policy is a choice for PPO's own search (train/mirror.py); a
+    demonstrator need not be symmetric (the scripted guarded search sweeps right first), and a
+    symmetric clone could not copy it.
+    """
+    from train.mirror import MIRROR_POLICY
+
+    policy = str(entry.get("policy", "MlpPolicy"))
+    return "MlpPolicy" if policy == MIRROR_POLICY else policy
+
+
 def _build_model(config: BCConfig, entry: dict[str, Any], algo_kwargs: dict[str, Any], venv: Any) -> Any:
     from stable_baselines3 import PPO, SAC
 
     if config.target == "ppo":
-        return PPO(
-            entry.get("policy", "MlpPolicy"), venv, seed=config.seed, device=config.device, **algo_kwargs
-        )
+        return PPO(_policy_name(entry), venv, seed=config.seed, device=config.device, **algo_kwargs)
     # No replay buffer while cloning (buffer_size 1); the saved model keeps the yml's size.
     kwargs = {**algo_kwargs, "buffer_size": 1}
-    model = SAC(entry.get("policy", "MlpPolicy"), venv, seed=config.seed, device=config.device, **kwargs)
+    model = SAC(_policy_name(entry), venv, seed=config.seed, device=config.device, **kwargs)
     model.buffer_size = int(algo_kwargs.get("buffer_size", 1_000_000))
     return model
 
@@ -232,7 +243,7 @@ def _write_config(run_dir: Path, config: BCConfig, entry: dict[str, Any], extra:
             "lr": config.lr,
             "loss": extra.pop("loss"),
         },
-        "policy": entry.get("policy", "MlpPolicy"),
+        "policy": _policy_name(entry),
         "hyperparams": {k: v for k, v in entry.items() if k not in _RUN_KEYS},
         "frame_stack": 1,
         "device": config.device,
