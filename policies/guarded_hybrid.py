@@ -195,15 +195,12 @@ class GuardedHybridPolicy(ExpertPolicy):
             return lever
         slide = self.params.lever_backoff - along
         self.estimates["lever_redrop_slide"] = slide
-        toward = 0 if side < 0 else 1  # DIRECTIONS: 0 right, 1 left, 2 up, 3 down
+        along_lever = ("left", "right") if side > 0 else ("right", "left")
         lift = _LIFT
-        for index in (toward, 1 - toward):  # along the lever; failing that, back to where it was
-            up_move = GuardedMove(DIRECTIONS[2].copy(), lift, SPEEDS[1])
-            yield from self._guarded_move(moves, memory, up_move)
-            yield from self._guarded_move(
-                moves, memory, GuardedMove(DIRECTIONS[index].copy(), slide, SPEEDS[1])
-            )
-            down = GuardedMove(DIRECTIONS[3].copy(), 3 * _LIFT, SPEEDS[0])
+        for way in along_lever:  # along the lever; failing that, back to where it was
+            yield from self._guarded_move(moves, memory, _named_move("up", lift, SPEEDS[1]))
+            yield from self._guarded_move(moves, memory, _named_move(way, slide, SPEEDS[1]))
+            down = _named_move("down", 3 * _LIFT, SPEEDS[0])
             drop: MoveResult = yield from self._guarded_move(moves, memory, down)
             if drop.outcome == "pulse":
                 return drop.contact_position
@@ -235,6 +232,11 @@ class GuardedHybridPolicy(ExpertPolicy):
                 action = script.send(None)
         except StopIteration as stop:
             return stop.value
+
+
+def _named_move(name: str, distance: float, speed: float) -> GuardedMove:
+    """A move in the search frame along the discrete action's direction ``name``."""
+    return GuardedMove(DIRECTIONS[DIRECTION_NAMES.index(name)].copy(), distance, speed)
 
 
 def _direction_name(direction: FloatArray) -> str:
