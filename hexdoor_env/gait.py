@@ -12,7 +12,9 @@ environment step):
    paper's "legs follow" box in Fig. 4).
 2. Right after a tripod lands, the other tripod steps if any of its feet is
    more than ``follow_threshold`` off nominal, completing the 3-3 cycle.
-3. A lifted foot moves along a smooth arc (``swing_height`` high) to the spot
+3. A lifted foot moves along a smooth arc (``swing_height`` high; a half or a quarter of it
+   where the legs, with the body low over its feet, cannot reach that high, and no step at
+   all where they cannot reach even that: the body then stops at the stance's reach) to the spot
    under the body where it will be nominal ``placement_lead`` seconds after
    landing (so a walking robot steps ahead of itself), on the floor height the
    robot started on (the floor is assumed flat).  Offsets beyond
@@ -41,6 +43,7 @@ from numpy.typing import NDArray
 from hexdoor_env import fastpath
 from hexdoor_env.body_control import rotation_vectors_to_matrices
 from hexdoor_env.geometry import DEFAULT_GEOMETRY, TRIPODS, RobotGeometry
+from hexdoor_env.kinematics.ik import inverse_kinematics_batch
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -52,6 +55,13 @@ TRIPOD_INDICES: tuple[NDArray[np.int64], NDArray[np.int64]] = (
 )
 _TRIPOD_LISTS = tuple(idx.tolist() for idx in TRIPOD_INDICES)  # the same, as Python ints
 _TRIPOD_TUPLES = tuple(tuple(legs) for legs in _TRIPOD_LISTS)  # the same, for the C kernels
+#: Swing progress at which a swing's reach is checked before the tripod lifts: the arc's
+#: quarter, top and three quarters (the highest lift is at 0.5), where a body low over its
+#: feet needs chains shorter than their strokes.
+_SWING_CHECKS = np.array([0.35, 0.5, 0.65])
+#: Lifts a swing tries, as shares of ``swing_height``, highest first: a body low over its feet
+#: steps lower (on the flat floor a centimetre clears it) rather than not at all.
+_SWING_LIFTS = (1.0, 0.5, 0.25)
 
 
 @dataclass(frozen=True)
@@ -152,7 +162,7 @@ class TripodGait:
         self.params = params or GaitParams()
         self._nominal = geometry.home_feet_rcs  # (6, 3) feet in the RCS at home
         self._nominal_xz = np.ascontiguousarray(self._nominal[:, [0, 2]])  # their X and Z, for the C kernel
-        self._profiles: dict[tuple[float, int, float], tuple[FloatArray, FloatArray, BoolArray]] = {}
+        self._profiles: dict[tuple[float, int, float, float], tuple[FloatArray, FloatArray, BoolArray]] = {}
         self.reset(geometry.home_feet_rcs)
 
     def reset(self, feet: FloatArray) -> None:
@@ -164,6 +174,9 @@ class TripodGait:
         self.swing_from = self.feet.copy()
         self.swing_to = self.feet.copy()
         self.steps_taken = 0
+        self.swings_lowered = 0  # swings lifted lower than swing_height to stay within reach
+        self.swings_refused = 0  # swings not started because even the lowest was out of reach
+        self.swing_lift = self.params.swing_height  # m, the lift of the current (or last) swing
         self._just_landed = -1
 
     def _feet_array(self) -> FloatArray:
@@ -265,15 +278,48 @@ class TripodGait:
         self._start_swing(pose, velocity, 0 if worst[0] >= worst[1] else 1)
 
     def _start_swing(self, pose: FloatArray, velocity: FloatArray, tripod: int) -> None:
+        """Lift ``tripod`` as high as its legs reach, up to ``swing_height`` (see ``_SWING_LIFTS``)."""
+        landing = self._landing_targets(pose, velocity, tripod)
+        for share in _SWING_LIFTS:
+            height = share * self.params.swing_height
+            if self._swing_reachable(pose, velocity, tripod, landing, height):
+                break
+        else:
+            self.swings_refused += 1  # every foot stays; the body stops at the stance's reach
+            return
+        if share < 1.0:
+            self.swings_lowered += 1
+        self.swing_lift = height
         self.swing_tripod = tripod
         self.swing_elapsed = 0.0
         self.swing_from = self.feet.copy()
         self.swing_to = self.feet.copy()
         legs = TRIPOD_INDICES[tripod]
-        self.swing_to[legs] = self._landing_targets(pose, velocity, tripod)
+        self.swing_to[legs] = landing
         # The swinging feet's start and travel, for every step of this swing.
         self._swing_start = self.swing_from[legs]
         self._swing_travel = self.swing_to[legs] - self._swing_start
+
+    def _swing_reachable(
+        self, pose: FloatArray, velocity: FloatArray, tripod: int, landing: FloatArray, height: float
+    ) -> bool:
+        """Whether the lifted legs' chains stay within their shortest strokes along a swing ``height`` high.
+
+        Checked with Eqs 2-3 at ``_SWING_CHECKS``, the body following its commanded velocity
+        meanwhile.  A body far below its home height can stand but not lift a foot (0.156 m
+        down with ``swing_height`` 0.05 m, 0.206 m with the feet on the floor): the chains of a
+        lifted leg would have to be shorter than their strokes.  A swing sent there anyway
+        clamps the set-points and drives the chains into their end stops, which shakes the body
+        and the tool by 100-300 N with nothing touched.  Only the lifted legs and only the short
+        end count: the stance legs are what they are whether a tripod lifts or not.
+        """
+        legs = TRIPOD_INDICES[tripod]
+        s = _SWING_CHECKS
+        poses = np.stack([predict_pose(pose, velocity, float(t) * self.params.swing_duration) for t in s])
+        feet = np.broadcast_to(self.feet, (len(s), 6, 3)).copy()
+        feet[:, legs] = swing_path(self.feet[legs], landing, s, height)
+        lengths, _ = inverse_kinematics_batch(poses, feet, geometry=self.geometry)
+        return bool(np.all(lengths[:, legs] >= self.geometry.stroke_min[legs]))
 
     # -- per-tick targets -----------------------------------------------------
     def plan(
@@ -316,12 +362,12 @@ class TripodGait:
         Every swing passes through the same elapsed times, so the profiles are cached by them:
         after the first swing no step computes one.
         """
-        key = (self.swing_elapsed, ticks, dt)
+        key = (self.swing_elapsed, ticks, dt, self.swing_lift)
         entry = self._profiles.get(key)
         if entry is None:
             t = self.swing_elapsed + dt * np.arange(1, ticks + 1)
             s = np.minimum(np.maximum(t / self.params.swing_duration, 0.0), 1.0)
-            blend, lift = swing_profile(s, self.params.swing_height)
+            blend, lift = swing_profile(s, self.swing_lift)
             entry = (blend, lift, s >= 1.0)
             if len(self._profiles) > 4096:  # odd tick counts or clocks: do not grow without bound
                 self._profiles.clear()

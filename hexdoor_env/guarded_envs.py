@@ -195,7 +195,10 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
     ## Rewards
     The reward is the sum of the ``info["reward_*"]`` terms: the inner env's terms summed over
     the move's 50 Hz steps (their names as in the inner env) plus ``reward_time`` =
-    ``-w_time`` x the move's simulated seconds.
+    ``-w_time`` x the move's simulated seconds and ``reward_failure``: when the episode
+    ends in a failure (``force_limit``, ``fall``, ``sim_unstable``, ``blocked``), ``-w_time`` x
+    the simulated seconds left before the horizon would have cut it, so that no failure pays
+    better than searching on until the horizon (0 otherwise).
 
     ## Episode End
     As the inner env: success, ``force_limit``, ``fall``, ``sim_unstable`` end it
@@ -357,7 +360,8 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
         }
         size = sum(self.observation_structure.values())
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(size,), dtype=np.float64)
-        self._reward_names = (*self.inner._reward_names(), "reward_time")
+        self._inner_reward_names = tuple(self.inner._reward_names())
+        self._reward_names = (*self._inner_reward_names, "reward_time", "reward_failure")
         md = self.inner.controller.body.params
         self.moves = GuardedMoveController(
             geometry=self.geometry,
@@ -660,6 +664,10 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
         self.memory.record(move, result)
         seconds = self._sim_time - t0
         sums["reward_time"] = -self.w_time * seconds
+        if self._terminated and not bool(self._last_info.get("is_success", False)):
+            # A failure (force_limit, a fall, ...) costs the time of the rest of the horizon, so
+            # that ending an episode in one never costs less than searching on until it is cut.
+            sums["reward_failure"] = -self.w_time * self._remaining_horizon_seconds()
         info = self._decision_info(self._last_info, result, seconds)
         info["move_clipped"] = bool(clipped)
         info.update(sums)
@@ -688,12 +696,16 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
         self._last_info = info
         self._inner_steps += 1
         self._sim_time = float(info["sim_time"]) - self._sim_time0
-        for name in self._reward_names[:-1]:
+        for name in self._inner_reward_names:
             self._sums[name] += float(info.get(name, 0.0))
         self.moves.observe(obs)
         self._terminated = self._terminated or bool(terminated)
         self._truncated = self._truncated or bool(truncated) or self._inner_steps >= self.horizon_steps
         self.memory.track(self.moves.tip())
+
+    def _remaining_horizon_seconds(self) -> float:
+        """Simulated seconds left before ``horizon_steps`` would have truncated the episode."""
+        return max(0, self.horizon_steps - self._inner_steps) * self.moves.step_dt
 
     def _touch_count(self) -> int:
         return len(getattr(self.inner, "touch_points", ()))

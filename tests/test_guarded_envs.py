@@ -401,3 +401,41 @@ def test_training_with_the_staged_curriculum_sets_the_start_stages(tmp_path) -> 
     # SB3 resets the envs before the callback runs: the first episode is the task's own start.
     assert stages[0] == START_STAGES.index("own") and len(stages) > 1
     assert set(stages[1:]) <= {0, 1}  # level 1: in the gap, or the stage before it (at the neck)
+
+
+def test_a_body_too_low_to_lift_a_foot_stalls_instead_of_shaking_the_tool() -> None:
+    # 0.2 m below home the legs stand but cannot lift a foot 5 cm: a swing sent there would drive
+    # the chains into their end stops (measured before the gait refused it: 118-295 N at the
+    # tool with nothing touched, ending in force_limit).  The gait refuses the swing instead, and
+    # the sideways move stops at the stance's reach.
+    env = gym.make(GUARDED_LOCATE_HANDLE_ID, search_box=None)
+    env.reset(seed=NEAR_HANDLE_SEED)
+    gait = env.unwrapped.inner.controller.gait
+    _, _, _, _, info = env.step(_action("down", 0.2))
+    assert info["move_outcome"] == "arrived"
+    assert gait.swings_refused == 0
+    _, _, terminated, _, info = env.step(_action("left", 0.4))
+    assert not terminated
+    assert info["move_outcome"] == "stalled"
+    assert info["move_travelled"] < 0.05
+    assert gait.swings_refused > 0
+    assert info["peak_tool_force"] < 30.0
+    # Back up 0.1 m, the feet lift again and the same move goes its whole way.
+    env.step(_action("up", 0.1))
+    _, _, _, _, info = env.step(_action("left", 0.4))
+    assert info["move_outcome"] == "arrived"
+    env.close()
+
+
+def test_a_failure_costs_the_time_left_in_the_horizon() -> None:
+    env = gym.make(GUARDED_LOCATE_HANDLE_ID, horizon_steps=3000, w_time=0.1)
+    env.reset(seed=NEAR_HANDLE_SEED)
+    _, reward, terminated, _, info = env.step(_action("forward", 0.2))
+    assert not terminated and info["reward_failure"] == 0.0
+    env.unwrapped.declare_blocked()  # the policy's stop on a door that opens: a failure
+    _, reward, terminated, _, info = env.step(_action("back", 0.02))
+    assert terminated and info["termination"] == "blocked"
+    left = 60.0 - info["episode_sim_time"]  # 3000 steps of 20 ms
+    assert info["reward_failure"] == pytest.approx(-0.1 * left, abs=0.1 * 0.05)  # to a step or two
+    assert reward == pytest.approx(sum(v for k, v in info.items() if k.startswith("reward_")))
+    env.close()
