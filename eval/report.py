@@ -56,6 +56,19 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> list[str]:
     return [*lines, ""]
 
 
+def _side_time_rows(results: Mapping[str, Any]) -> list[list[str]]:
+    """The successful episodes' median time per handle side and side-balanced, where both sides succeeded."""
+    balanced = results.get("success_sim_time_side_balanced_median_s")
+    if balanced is None:
+        return []
+    by_side = results.get("success_sim_time_by_side_s") or {}
+    sides = ", ".join(f"{side} {fmt(s.get('median'))} s ({s.get('n', 0)})" for side, s in by_side.items())
+    return [
+        ["median simulated time of the successful episodes per handle side (episodes)", sides],
+        ["the same with each handle side weighing one half (as the suites draw them)", f"{fmt(balanced)} s"],
+    ]
+
+
 def _rate(rate: float, k: int, n: int, ci: Sequence[float]) -> str:
     return f"{100 * rate:.1f} % ({k}/{n}), 95 % Wilson CI [{100 * ci[0]:.1f}, {100 * ci[1]:.1f}] %"
 
@@ -104,6 +117,7 @@ def results_markdown(results: Mapping[str, Any]) -> str:
                 "median simulated time of the successful episodes (time to locate on a phase env)",
                 f"{fmt((results.get('success_sim_time_s') or {}).get('median'))} s",
             ],
+            *_side_time_rows(results),
             ["median wall time per episode", f"{fmt(wall['median'])} s"],
             ["real-time factor (total sim / total episode wall time)", fmt(results["realtime_factor"])],
             ["total wall time (all workers)", f"{fmt(results['total_wall_time_s'], 1)} s"],

@@ -127,6 +127,12 @@ def summarise(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
             [float(r.get("sim_time_s") or 0.0) for r in records if r.get("is_success")],
             ("median", "mean", "max"),
         ),
+        # The same per handle side, and their median with each side weighing one half, as the
+        # suites draw the sides: the times are bimodal (the side searched first is found in a
+        # fraction of the time of the other), so the plain median of a set follows its mix of
+        # sides as much as the policy.
+        "success_sim_time_by_side_s": _by_side_times(records),
+        "success_sim_time_side_balanced_median_s": _side_balanced_median(records),
         "wall_time_s": _stats(wall, ("median", "mean", "total")),
         "steps": _stats([float(r.get("steps") or 0) for r in records], ("median", "total")),
         "realtime_factor": (sum(sim) / sum(wall)) if sum(wall) > 0 else None,
@@ -147,6 +153,48 @@ def _by_opening(records: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, Any
         group = groups[opening]
         out[opening] = {"episodes": len(group), **_outcome_rates(group)}
     return out
+
+
+def _handle_side(record: Mapping[str, Any]) -> str | None:
+    side = (record.get("scenario") or {}).get("handle_side")
+    return str(side) if side is not None else None
+
+
+def _success_times_by_side(records: Sequence[Mapping[str, Any]]) -> dict[str, list[float]]:
+    out: dict[str, list[float]] = {}
+    for r in records:
+        side = _handle_side(r)
+        if side is not None and r.get("is_success"):
+            out.setdefault(side, []).append(float(r.get("sim_time_s") or 0.0))
+    return out
+
+
+def _by_side_times(records: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, float | int | None]]:
+    """Per handle side, the median, mean and max simulated time of the successful episodes."""
+    by_side = _success_times_by_side(records)
+    return {side: _stats(times, ("median", "mean", "max")) for side, times in sorted(by_side.items())}
+
+
+def _side_balanced_median(records: Sequence[Mapping[str, Any]]) -> float | None:
+    """Median simulated time of the successful episodes with each handle side weighing the same.
+
+    Every episode weighs ``1 / (sides x its side's successes)``; the median is where the
+    cumulative weight of the sorted times reaches one half (the mean of the two times around it
+    where it reaches one half exactly, so that equal weights give :func:`numpy.median`).  None
+    unless both sides have a success.
+    """
+    by_side = _success_times_by_side(records)
+    if len(by_side) < 2:
+        return None
+    pairs = sorted((t, 1.0 / (len(by_side) * len(ts))) for ts in by_side.values() for t in ts)
+    cumulative = 0.0
+    for i, (t, w) in enumerate(pairs):
+        cumulative += w
+        if math.isclose(cumulative, 0.5, rel_tol=0.0, abs_tol=1e-12) and i + 1 < len(pairs):
+            return 0.5 * (t + pairs[i + 1][0])
+        if cumulative > 0.5:
+            return t
+    return pairs[-1][0]
 
 
 def _force_limit_by(record: Mapping[str, Any]) -> str | None:

@@ -484,3 +484,25 @@ def test_expert_warm_started_on_the_handle_phase_env() -> None:
     assert max(rec["peak_tool_force_by_phase_n"].values()) == rec["peak_tool_force_n"]
     summary = summarise([rec])
     assert summary["success_sim_time_s"]["median"] == rec["sim_time_s"]
+
+
+def test_the_side_balanced_median_weighs_each_handle_side_one_half() -> None:
+    def rec(side: str, t: float, ok: bool = True) -> dict[str, Any]:
+        return {"scenario": {"handle_side": side}, "is_success": ok, "correct_outcome": ok, "sim_time_s": t}
+
+    # Three fast right-hand handles and one slow left-hand one: the plain median is a right-hand
+    # time, the side-balanced one lies between the sides (the left weighs as much as the right).
+    records = [rec("right", 20.0), rec("right", 21.0), rec("right", 22.0), rec("left", 70.0)]
+    summary = summarise(records)
+    assert summary["success_sim_time_s"]["median"] == 21.5
+    assert summary["success_sim_time_by_side_s"]["left"]["median"] == 70.0
+    assert summary["success_sim_time_by_side_s"]["right"]["n"] == 3
+    assert summary["success_sim_time_side_balanced_median_s"] == 46.0  # (22 + 70) / 2, at one half exactly
+    # Equal counts per side: the plain median.
+    balanced = [rec("right", 20.0), rec("left", 70.0), rec("right", 30.0), rec("left", 60.0)]
+    assert summarise(balanced)["success_sim_time_side_balanced_median_s"] == 45.0
+    # Failures do not count, and one side alone gives none.
+    assert (
+        summarise([*records[:3], rec("left", 5.0, ok=False)])["success_sim_time_side_balanced_median_s"]
+        is None
+    )
