@@ -54,7 +54,7 @@ HexDoor-v0:
   gamma: 0.998
 
 # Decision-level handle search (hexdoor_env/guarded_envs.py): one step is one guarded move, an
-# episode tens of steps.  The recipe of models/locate_handle_guarded_ppo_below (run 25 of
+# episode tens of steps.  The recipe of models/locate_handle_guarded_ppo_scratch (run 32 of
 # docs/learning.md, which gives each setting's measured reason and what was tried instead).
 # Training episodes are cut at 90 s of simulated time and 12 moves; evaluations use the
 # registered 240 s and the task's own start.
