@@ -101,6 +101,7 @@ def estimation_errors(estimates: Mapping[str, Any], truth: Mapping[str, Any]) ->
 def summarise(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     """The summary statistics of a list of episode records (see :func:`eval.harness.evaluate`)."""
     failed = [r for r in records if not r.get("correct_outcome")]
+    by_side = _success_times_by_side(records)
     sim = [float(r.get("sim_time_s") or 0.0) for r in records]
     wall = [float(r.get("wall_time_s") or 0.0) for r in records]
     return {
@@ -131,8 +132,10 @@ def summarise(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         # suites draw the sides: the times are bimodal (the side searched first is found in a
         # fraction of the time of the other), so the plain median of a set follows its mix of
         # sides as much as the policy.
-        "success_sim_time_by_side_s": _by_side_times(records),
-        "success_sim_time_side_balanced_median_s": _side_balanced_median(records),
+        "success_sim_time_by_side_s": {
+            side: _stats(times, ("median", "mean", "max")) for side, times in sorted(by_side.items())
+        },
+        "success_sim_time_side_balanced_median_s": _side_balanced_median(by_side),
         "wall_time_s": _stats(wall, ("median", "mean", "total")),
         "steps": _stats([float(r.get("steps") or 0) for r in records], ("median", "total")),
         "realtime_factor": (sum(sim) / sum(wall)) if sum(wall) > 0 else None,
@@ -161,6 +164,7 @@ def _handle_side(record: Mapping[str, Any]) -> str | None:
 
 
 def _success_times_by_side(records: Sequence[Mapping[str, Any]]) -> dict[str, list[float]]:
+    """The simulated times of the successful episodes, per handle side."""
     out: dict[str, list[float]] = {}
     for r in records:
         side = _handle_side(r)
@@ -169,21 +173,14 @@ def _success_times_by_side(records: Sequence[Mapping[str, Any]]) -> dict[str, li
     return out
 
 
-def _by_side_times(records: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, float | int | None]]:
-    """Per handle side, the median, mean and max simulated time of the successful episodes."""
-    by_side = _success_times_by_side(records)
-    return {side: _stats(times, ("median", "mean", "max")) for side, times in sorted(by_side.items())}
-
-
-def _side_balanced_median(records: Sequence[Mapping[str, Any]]) -> float | None:
-    """Median simulated time of the successful episodes with each handle side weighing the same.
+def _side_balanced_median(by_side: Mapping[str, Sequence[float]]) -> float | None:
+    """Median of the successful episodes' times ``by_side`` with each handle side weighing the same.
 
     Every episode weighs ``1 / (sides x its side's successes)``; the median is where the
     cumulative weight of the sorted times reaches one half (the mean of the two times around it
     where it reaches one half exactly, so that equal weights give :func:`numpy.median`).  None
     unless both sides have a success.
     """
-    by_side = _success_times_by_side(records)
     if len(by_side) < 2:
         return None
     pairs = sorted((t, 1.0 / (len(by_side) * len(ts))) for ts in by_side.values() for t in ts)
