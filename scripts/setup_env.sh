@@ -15,8 +15,9 @@
 # Environment knobs:
 #   PYTHON=python3          interpreter used to create the venv
 #   VENV=.venv              virtualenv location (relative to the repo root)
-#   HEXDOOR_EXTRAS=dev,learn,train  extras for the editable install (learn: minari, h5py, jax and
-#                           sb3-contrib for datasets, BC and RecurrentPPO; tensorboard: TensorBoard logs);
+#   HEXDOOR_EXTRAS=dev,learn,train,ray  extras for the editable install (learn: minari, h5py, jax and
+#                           sb3-contrib for datasets, BC and RecurrentPPO; ray: Ray and Optuna for
+#                           `--backend ray`, sweeps and tuning; tensorboard: TensorBoard logs);
 #                           `train` (torch, Stable-Baselines3) is added when missing: this set-up
 #                           always installs them
 #   HEXDOOR_SKIP_APT=1      do not touch Debian packages
@@ -28,7 +29,7 @@ REPO_ROOT="$(pwd)"
 
 PYTHON="${PYTHON:-python3}"
 VENV="${VENV:-.venv}"
-EXTRAS="${HEXDOOR_EXTRAS:-dev,learn,train}"
+EXTRAS="${HEXDOOR_EXTRAS:-dev,learn,train,ray}"
 # torch and Stable-Baselines3 are the `train` extra's (the library itself does not need them); the
 # project's own environment always has them.
 [[ ",$EXTRAS," == *",train,"* ]] || EXTRAS="${EXTRAS:+$EXTRAS,}train"
@@ -127,6 +128,9 @@ if not torch.__version__.startswith("2.13.0"):
 PY
     if [[ ",$EXTRAS," == *",learn,"* ]]; then
         "$VPY" -c 'import h5py, jax, minari, sb3_contrib; print(f"[setup_env]   minari {minari.__version__}, h5py {h5py.__version__}, jax {jax.__version__}, sb3-contrib {sb3_contrib.__version__}")'
+    fi
+    if [[ ",$EXTRAS," == *",ray,"* ]]; then
+        "$VPY" -c 'import optuna, ray; print(f"[setup_env]   ray {ray.__version__}, optuna {optuna.__version__}")'
     fi
     rm -f "$VENV"/.installed-*
     : > "$STAMP"
