@@ -5,7 +5,7 @@
 #      apt is skipped entirely when they are all installed already.
 #   2. A virtualenv in .venv (created with `python3 -m venv` if missing).
 #   3. pip upgraded, torch==2.13.0 first (the CPU wheel on this machine's disk),
-#      then `pip install -c constraints.txt -e '.[dev,learn,train]'` (constraints.txt pins the versions
+#      then `pip install -c constraints.txt -e '.[dev,learn,train,ray]'` (constraints.txt pins the versions
 #      the published numbers were measured with; pyproject.toml only asks torch>=2.2 and
 #      stable-baselines3>=2.4, in its `train` extra), which also compiles the C kernels (setup.py).
 #   4. A check that the C kernels import (rebuilt if their module went missing).
