@@ -7,6 +7,10 @@ Examples::
     hexdoor eval --policy logs/recurrent_ppo/HexDoorLocateHandle-v0_1 --episodes 10 --out out/lstm
     python -m eval.cli eval --policy scripted --episodes 4 --max-steps 300 --out /tmp/ev --video
     hexdoor demos --policy expert --env HexDoorLocateHandle-v0 --episodes 20 --seed 5000 --out datasets
+    hexdoor eval --policy expert --episodes 100 --out out/eval --backend ray [--address HOST:PORT] [--resume]
+    hexdoor sweep --policy expert --grid "door_yaw_deg=-45:45:15" --grid "ft_noise_std=0,1,2" \
+        --episodes-per-cell 10 --out out/sweep [--backend ray]
+    hexdoor tune --algo ppo --env HexDoorLocateHandleGuarded-v0 --samples 8 --budget 2048
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ import argparse
 import importlib
 import sys
 from collections.abc import Sequence
+from typing import Any
 
 
 def _default_workers() -> int:
@@ -33,6 +38,59 @@ def _env_id(value: str) -> str:
         return check_env_id(value)
     except ValueError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from exc
+
+
+def _add_backend_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--backend",
+        default="local",
+        choices=["local", "ray"],
+        help="local worker processes, or one Ray task per episode (default: local)",
+    )
+    parser.add_argument(
+        "--address",
+        default=None,
+        help="with --backend ray: a running cluster ('auto', HOST:PORT, ray://HOST:PORT; default: "
+        "RAY_ADDRESS if set, else a local Ray instance of --workers CPUs)",
+    )
+
+
+def _add_sweep_parser(sub: Any, suites: Any) -> None:
+    sw = sub.add_parser(
+        "sweep",
+        help="success over a grid of scenario fields: a table, success maps and curves",
+        description="Fix scenario fields cell by cell (the rest drawn from --suite), run "
+        "--episodes-per-cell seeded episodes per cell, write sweep.csv/.json/.md and the figures.",
+    )
+    sw.add_argument("--policy", default="expert", help="as for hexdoor eval (default: expert)")
+    sw.add_argument("--suite", default="paper", choices=sorted(suites), help="base suite (default: paper)")
+    sw.add_argument("--env", default=None, type=_env_id, help="as for hexdoor eval")
+    sw.add_argument(
+        "--grid",
+        action="append",
+        default=[],
+        metavar="FIELD=SPEC",
+        help="a swept Scenario field: LOW:HIGH:STEP (ends included), V1,V2,... or V; repeatable",
+    )
+    sw.add_argument(
+        "--random",
+        action="append",
+        default=[],
+        metavar="FIELD=LOW:HIGH",
+        help="a numeric field drawn uniformly per random cell (with --random-cells); repeatable",
+    )
+    sw.add_argument("--random-cells", type=int, default=0, help="random points (default: 0)")
+    sw.add_argument("--episodes-per-cell", type=int, required=True, help="seeded episodes per cell")
+    sw.add_argument("--seed", type=int, default=0, help="seed of each cell's first episode (default: 0)")
+    sw.add_argument("--workers", type=int, default=_default_workers(), help="processes or local Ray CPUs")
+    sw.add_argument("--out", required=True, help="output directory")
+    sw.add_argument("--max-steps", type=int, default=None, help="max steps per episode (default: registered)")
+    sw.add_argument("--env-kwargs", nargs="*", default=[], metavar="KEY=VALUE", help="gym.make keyword args")
+    sw.add_argument("--policy-kwargs", nargs="*", default=[], metavar="KEY=VALUE", help="policy keyword args")
+    sw.add_argument("--no-progress", action="store_true", help="no progress bar")
+    sw.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    sw.add_argument("--resume", action="store_true", help="continue the sweep in --out (finished cells kept)")
+    _add_backend_arguments(sw)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -97,6 +155,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ev.add_argument("--no-progress", action="store_true", help="no progress bar")
     ev.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    _add_backend_arguments(ev)
+    ev.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the run in --out: episodes its episodes.jsonl holds are not run again",
+    )
+    _add_sweep_parser(sub, SUITES)
     sub.add_parser(
         "train",
         help="train a policy (forwards its arguments to train.cli)",
@@ -106,6 +171,11 @@ def build_parser() -> argparse.ArgumentParser:
         "report",
         help="write the results page (docs/results.md) from runs' results.json (eval.results_page)",
         add_help=False,  # main() hands everything after `report` to eval.results_page unparsed
+    )
+    sub.add_parser(
+        "tune",
+        help="search hyperparameters with Ray Tune (forwards its arguments to train.tune)",
+        add_help=False,  # main() hands everything after `tune` to train.tune unparsed
     )
     sub.add_parser(
         "demos",
@@ -156,6 +226,9 @@ def _eval(args: argparse.Namespace) -> int:
             env_id=args.env,
             env_kwargs=env_kwargs or None,
             policy_kwargs=policy_kwargs or None,
+            backend=args.backend,
+            address=args.address,
+            resume=args.resume,
         )
     except (ValueError, ImportError, FileNotFoundError) as exc:  # a bad spec: no episode was run
         print(f"hexdoor eval: {exc}", file=sys.stderr)
@@ -189,6 +262,42 @@ def _eval(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sweep(args: argparse.Namespace) -> int:
+    from eval.sweep import parse_grid, parse_random, run_sweep
+    from train.trainer import parse_assignments
+
+    try:
+        axes = [parse_grid(spec) for spec in args.grid] + [parse_random(spec) for spec in args.random]
+        document = run_sweep(
+            args.policy,
+            axes,
+            args.episodes_per_cell,
+            args.seed,
+            args.out,
+            suite=args.suite,
+            random_cells=args.random_cells,
+            workers=args.workers,
+            backend=args.backend,
+            address=args.address,
+            resume=args.resume,
+            progress=not args.no_progress,
+            env_id=args.env,
+            env_kwargs=parse_assignments(args.env_kwargs) or None,
+            policy_kwargs=parse_assignments(args.policy_kwargs) or None,
+            max_steps=args.max_steps,
+            figures=not args.no_figures,
+        )
+    except (ValueError, ImportError, FileNotFoundError) as exc:  # before any episode runs
+        print(f"hexdoor sweep: {exc}", file=sys.stderr)
+        return 2
+    cells = document["cells"]
+    episodes = sum(c["episodes"] for c in cells)
+    successes = sum(c["successes"] for c in cells)
+    print(f"{args.policy}: {len(cells)} cells, {episodes} episodes, {successes} successes")
+    print(f"  table in {args.out}/sweep.csv and sweep.md; figures: {document['files'].get('figures', [])}")
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``hexdoor`` console script; returns the exit status."""
     args_list = list(sys.argv[1:] if argv is None else argv)
@@ -202,9 +311,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         from train.demos import main as demos_main
 
         return demos_main(args_list[1:])
+    if args_list and args_list[0] == "tune":
+        from train.tune import main as tune_main
+
+        return tune_main(args_list[1:])
     args = build_parser().parse_args(args_list)
     if args.command == "eval":
         return _eval(args)
+    if args.command == "sweep":
+        return _sweep(args)
     return 2  # pragma: no cover - argparse rejects unknown commands
 
 

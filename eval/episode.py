@@ -66,6 +66,7 @@ def run_episode(
     policy_factory: Callable[[], Any] | None = None,
     env_id: str = DEFAULT_ENV_ID,
     policy_kwargs: Mapping[str, Any] | None = None,
+    fixed: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Run one episode and return its JSON-serialisable record.
 
@@ -81,6 +82,8 @@ def run_episode(
         env_kwargs: further ``HexDoorEnv`` keyword arguments.
         policy_factory: build the policy with this instead of ``load_policy(policy_spec)``.
         policy_kwargs: keyword arguments of a ``module:attribute`` policy (:func:`load_policy`).
+        fixed: scenario fields fixed over the suite's rules (a sweep's cell); the other fields
+            are the same draws as without them.
         env_id: ``HexDoor-v0`` or a phase env (``HexDoorLocateHandle-v0``,
             ``HexDoorLocateDoor-v0``).  Where the env starts mid-task (its
             ``expert_start_phase``), a policy with ``warm_start`` (the expert) is resumed in
@@ -101,7 +104,7 @@ def run_episode(
     rec = EpisodeRecord(seed=int(seed), suite=suite, policy=policy_spec, trace=[] if record else None)
     ep = _Episode()
     try:
-        ep.env = _make_env(env_id, suite, max_steps, env_kwargs, video_path)
+        ep.env = _make_env(env_id, suite, max_steps, env_kwargs, video_path, fixed)
         ep.policy = (
             policy_factory() if policy_factory is not None else load_policy(policy_spec, policy_kwargs)
         )
@@ -127,11 +130,12 @@ def _make_env(
     max_steps: int | None,
     env_kwargs: Mapping[str, Any] | None,
     video_path: str | None,
+    fixed: Mapping[str, Any] | None = None,
 ) -> Any:
-    """The episode's env on the suite's scenarios, rendering for the video if there is one.
+    """The episode's env on the suite's scenarios (``fixed`` fields fixed), rendering for the video.
 
     Raises:
-        ValueError: an unknown suite.
+        ValueError: an unknown suite, or a fixed value outside its field's range.
     """
     if suite not in SUITES:
         raise ValueError(f"unknown suite {suite!r}; known: {sorted(SUITES)}")
@@ -143,7 +147,8 @@ def _make_env(
         kwargs.setdefault("shadows", False)
     if max_steps is not None:
         kwargs["max_episode_steps"] = max_steps
-    return gym.make(env_id, scenario_distribution=SUITES[suite], **kwargs)
+    scenarios = SUITES[suite] if not fixed else SUITES[suite].with_rules(fixed=fixed)
+    return gym.make(env_id, scenario_distribution=scenarios, **kwargs)
 
 
 def _start(ep: _Episode, rec: EpisodeRecord, seed: int) -> tuple[NDArray[Any], Mapping[str, Any]]:
@@ -319,10 +324,13 @@ def _trace_row(t: float, phase: str, obs: NDArray[Any], info: Mapping[str, Any])
 def _run_job(job: dict[str, Any]) -> dict[str, Any]:
     """Run one job of :func:`eval.harness.evaluate` (module level so that ``spawn`` workers can pickle it).
 
-    A job is the keyword arguments of :func:`run_episode`.
+    A job is the keyword arguments of :func:`run_episode`, and optionally a ``tag`` (any JSON
+    value, e.g. a sweep's cell) that is copied into the record.
     """
+    job = dict(job)
+    tagged = {"tag": job.pop("tag")} if "tag" in job else {}
     try:
-        return run_episode(**job)
+        return {**run_episode(**job), **tagged}
     except Exception:  # run_episode catches everything; this is the last line of defence
         return {
             "seed": job.get("seed"),
@@ -333,4 +341,5 @@ def _run_job(job: dict[str, Any]) -> dict[str, Any]:
             "is_success": False,
             "correct_outcome": False,
             "error": traceback.format_exc(),
+            **tagged,
         }

@@ -15,7 +15,13 @@ same directory, then ``os.replace``):
 * ``episode_<seed>_trace.json``: the recorded episode's per-step trace;
 * ``episode_<seed>.mp4`` with ``video=True``;
 * ``episodes.jsonl``: one line per finished episode, appended as they arrive
-  (what survives an interrupted run).
+  (what survives an interrupted run, and what ``resume=True`` continues from);
+* ``eval_settings.json``: the run's settings, written first, which a resumed run must match.
+
+The episodes run on a backend: ``"local"`` (this process, or ``spawn`` worker processes:
+:mod:`eval.local_backend`) or ``"ray"`` (one Ray task per episode, on a local Ray instance or
+a cluster: :mod:`eval.ray_backend`).  Both give the same records, field by field, but the wall
+times, and both record an episode whose worker process died twice as a crash.
 
 The rest of the harness lives in modules with one job each, whose public names this module
 re-exports (``from eval.harness import run_episode`` keeps working):
@@ -33,7 +39,7 @@ re-exports (``from eval.harness import run_episode`` keeps working):
 
 from __future__ import annotations
 
-import multiprocessing
+import json
 import os
 import platform
 import sys
@@ -43,7 +49,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from eval.episode import VIDEO_FPS, VIDEO_SIZE, VIDEO_STEP_STRIDE, _run_job, run_episode
+from eval.episode import VIDEO_FPS, VIDEO_SIZE, VIDEO_STEP_STRIDE, run_episode
 from eval.episode import _phase_name as _phase_name
 from eval.loading import (
     DEFAULT_ENV_ID,
@@ -57,6 +63,7 @@ from eval.loading import (
 )
 from eval.output import (
     EPISODES_JSONL,
+    RESULTS_HTML,
     RESULTS_JSON,
     RESULTS_MD,
     append_json_line,
@@ -64,9 +71,11 @@ from eval.output import (
     atomic_write_json,
     atomic_write_text,
     to_jsonable,
+    trace_file_name,
     write_results,
     write_trace,
 )
+from eval.local_backend import map_jobs_local
 from eval.records import CRASH, TERMINAL_PHASES, TIMEOUT, EpisodeRecord, without_trace
 from eval.sb3_adapter import SB3PolicyAdapter, model_run_config
 from eval.sb3_adapter import _worker_init as _worker_init
@@ -76,6 +85,7 @@ from hexdoor_env.scenario import SUITES
 from hexdoor_env.versions import package_versions
 
 __all__ = [
+    "BACKENDS",
     "CRASH",
     "DEFAULT_ENV_ID",
     "PAPER_SETTING",
@@ -106,6 +116,12 @@ __all__ = [
     "to_jsonable",
     "wilson_interval",
 ]
+
+#: Where the episodes run: local worker processes, or Ray tasks.
+BACKENDS = ("local", "ray")
+
+#: The run's settings, which ``resume=True`` checks against the folder's.
+EVAL_SETTINGS_JSON = "eval_settings.json"
 
 #: The setting of Chen, Gao & Pan (2017), Sec. 4-5, for the reports.
 PAPER_SETTING: dict[str, Any] = {
@@ -178,13 +194,16 @@ def evaluate(
     figures: bool = True,
     env_id: str | None = None,
     policy_kwargs: Mapping[str, Any] | None = None,
+    backend: str = "local",
+    address: str | None = None,
+    resume: bool = False,
 ) -> dict[str, Any]:
     """Evaluate a policy on ``episodes`` episodes of a suite and write the results into ``out_dir``.
 
     Episode ``i`` uses seed ``seed + i``.  With ``workers > 1`` the episodes run in
-    ``spawn`` worker processes (``imap_unordered``; results sorted by seed); with
-    ``workers == 1`` in this process.  The first episode is recorded (per-step
-    trace for ``episode_traces.png``) and, with ``video``, filmed to
+    ``spawn`` worker processes (at most ``workers`` at a time; results sorted by seed); with
+    ``workers == 1`` in this process; with ``backend="ray"`` as Ray tasks.  The first episode
+    is recorded (per-step trace for ``episode_traces.png``) and, with ``video``, filmed to
     ``episode_<seed>.mp4``.
 
     Args:
@@ -204,25 +223,42 @@ def evaluate(
         env_id: the env to run (see :func:`run_episode`); ``None``: the env a saved model's
             ``config.yml`` records, else :data:`DEFAULT_ENV_ID` (:func:`resolve_env`).
         policy_kwargs: keyword arguments of a ``module:attribute`` policy (picklable for workers).
+        backend: ``"local"`` or ``"ray"`` (:data:`BACKENDS`).
+        address: with ``backend="ray"``, a running cluster's address (``"auto"``, ``HOST:PORT``,
+            ``ray://HOST:PORT``); ``None`` starts a local Ray instance of ``workers`` CPUs.
+        resume: continue the run in ``out_dir``: the episodes its ``episodes.jsonl`` holds are
+            kept, not run again (the settings must be those of ``eval_settings.json``).
 
     Returns:
         The content of ``results.json`` (its fields: :func:`_results_document`).
 
     Raises:
-        ValueError: bad counts, an unknown suite, policy spec or env, or an env other than
-            the one the saved model was trained on (before any episode runs).
+        ValueError: bad counts, an unknown suite, policy spec, env or backend, an env other
+            than the one the saved model was trained on, an unreachable Ray address, or a
+            ``resume`` into a folder of other settings (before any episode runs).
         ImportError: the policy's module cannot be imported.
         FileNotFoundError: a saved model that does not exist.
     """
     run = _resolve_run(
         policy_spec, suite, episodes, seed, workers, max_steps, env_kwargs, env_id, policy_kwargs
     )
+    _check_backend(backend, address)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    finished = _start_or_resume(out, run, resume)
     video_name = f"episode_{seed}.mp4" if video else None
     jobs = _episode_jobs(run, None if video_name is None else out / video_name)
     t0 = time.perf_counter()
-    records = _run_episodes(jobs, run.workers, out / EPISODES_JSONL, f"{policy_spec} on {suite}", progress)
+    records = run_jobs(
+        jobs,
+        out,
+        f"{policy_spec} on {suite}",
+        progress=progress,
+        workers=run.workers,
+        backend=backend,
+        address=address,
+        finished=finished,
+    )
     total_wall = time.perf_counter() - t0
     records.sort(key=lambda r: int(r["seed"]))
     recorded = next((r for r in records if "trace" in r), None)
@@ -308,21 +344,119 @@ def _episode_jobs(run: _Run, video_path: Path | None) -> list[dict[str, Any]]:
     ]
 
 
-def _run_episodes(
-    jobs: list[dict[str, Any]], workers: int, stream: Path, desc: str, progress: bool
+def _check_backend(backend: str, address: str | None) -> None:
+    """Reject an unknown backend, an address without Ray, and an unreachable address, up front.
+
+    Raises:
+        ValueError: naming the value and what is allowed.
+    """
+    if backend not in BACKENDS:
+        raise ValueError(f"backend={backend!r} must be one of {list(BACKENDS)}")
+    if address is not None:
+        if backend != "ray":
+            raise ValueError(f"address={address!r} needs backend='ray' (got {backend!r})")
+        from eval.ray_backend import check_address
+
+        check_address(address)
+
+
+def _settings(run: _Run) -> dict[str, Any]:
+    """What makes two runs' episodes the same: all of :class:`_Run` but the counts."""
+    return to_jsonable(
+        {
+            "policy": run.policy_spec,
+            "suite": run.suite,
+            "env_id": run.env_id,
+            "max_steps": run.max_steps,
+            "env_kwargs": dict(run.env_kwargs),
+            "policy_kwargs": dict(run.policy_kwargs),
+        }
+    )
+
+
+def read_finished(stream: Path) -> dict[int, dict[str, Any]]:
+    """The records an ``episodes.jsonl`` holds, by seed (a line torn by an interrupt is skipped)."""
+    finished: dict[int, dict[str, Any]] = {}
+    if not stream.is_file():
+        return finished
+    for line in stream.read_text(encoding="utf-8").splitlines():
+        try:
+            rec = json.loads(line)
+        except json.JSONDecodeError:
+            continue
+        if isinstance(rec, dict) and isinstance(rec.get("seed"), int):
+            finished[int(rec["seed"])] = rec
+    return finished
+
+
+def _start_or_resume(out: Path, run: _Run, resume: bool) -> dict[int, dict[str, Any]]:
+    """Write the run's settings, or check them against the folder's; the episodes already finished.
+
+    Raises:
+        ValueError: ``resume`` into a folder whose settings differ (naming them), or that has none.
+    """
+    settings = _settings(run)
+    path = out / EVAL_SETTINGS_JSON
+    if not resume:
+        atomic_write_json(path, settings)
+        return {}
+    if not path.is_file():
+        raise ValueError(f"resume: {out} holds no {EVAL_SETTINGS_JSON} (not an evaluation folder)")
+    before = json.loads(path.read_text(encoding="utf-8"))
+    differ = sorted(k for k in settings if before.get(k) != settings[k])
+    if differ:
+        shown = ", ".join(f"{k}: {before.get(k)!r} there, {settings[k]!r} now" for k in differ)
+        raise ValueError(f"resume: the run in {out} has other settings ({shown})")
+    seeds = {run.seed + i for i in range(run.episodes)}
+    return {s: r for s, r in read_finished(out / EPISODES_JSONL).items() if s in seeds}
+
+
+def run_jobs(
+    jobs: list[dict[str, Any]],
+    out: Path,
+    desc: str,
+    *,
+    progress: bool,
+    workers: int,
+    backend: str = "local",
+    address: str | None = None,
+    finished: Mapping[Any, dict[str, Any]] | None = None,
+    stream_name: str = EPISODES_JSONL,
+    key: Callable[[Mapping[str, Any]], Any] | None = None,
 ) -> list[dict[str, Any]]:
-    """Run the jobs, writing each record (less its trace) to the JSON-lines ``stream`` as it arrives.
+    """Run the jobs on a backend, writing each record (less its trace) to a JSON-lines stream.
+
+    A recorded episode's trace is written to its own file as soon as it arrives, so a resumed
+    run still has it.  Jobs whose key (default: the seed) is in ``finished`` are not run again:
+    their records are taken from there (and the stream is appended to, not rewritten).
+
+    Args:
+        jobs: keyword arguments of :func:`run_episode`, one dict per episode.
+        out: the output folder (the stream and the trace go there).
+        desc: the progress bar's label.
+        progress: show a tqdm progress bar.
+        workers: local processes, or the local Ray instance's CPUs.
+        backend: ``"local"`` or ``"ray"``.
+        address: a Ray cluster's address (``None``: a local instance).
+        finished: records of a previous run, by key.
+        stream_name: the JSON-lines file in ``out``.
+        key: a job's (and its record's) key in ``finished``; default the seed.
 
     Returns:
-        The records, in the order the episodes finished.
+        The records (finished ones first), in the order the episodes finished.
     """
     from tqdm import tqdm
 
-    records: list[dict[str, Any]] = []
-    bar = tqdm(total=len(jobs), desc=desc, unit="ep", disable=not progress)
-    with stream.open("w", encoding="utf-8") as log:
+    key = key or (lambda item: int(item["seed"]))
+    finished = dict(finished or {})
+    records = [_with_trace(out, finished[key(job)], job) for job in jobs if key(job) in finished]
+    todo = [job for job in jobs if key(job) not in finished]
+    bar = tqdm(total=len(jobs), initial=len(records), desc=desc, unit="ep", disable=not progress)
+    with (out / stream_name).open("a" if finished else "w", encoding="utf-8") as log:
 
         def collect(rec: dict[str, Any]) -> None:
+            if "trace" in rec:
+                write_trace(out, rec)
             records.append(rec)
             append_json_line(log, without_trace(rec))
             ok = sum(bool(r.get("correct_outcome")) for r in records)
@@ -330,22 +464,23 @@ def _run_episodes(
             bar.update(1)
 
         try:
-            _map_jobs(jobs, workers, collect)
+            if backend == "ray":
+                from eval.ray_backend import map_jobs_ray
+
+                map_jobs_ray(todo, collect, address=address, num_cpus=workers)
+            else:
+                map_jobs_local(todo, workers, collect)
         finally:
             bar.close()
     return records
 
 
-def _map_jobs(jobs: list[dict[str, Any]], workers: int, collect: Callable[[dict[str, Any]], None]) -> None:
-    """Run each job and pass its record to ``collect``: in this process, or in ``spawn`` workers."""
-    if workers == 1:
-        for job in jobs:
-            collect(_run_job(job))
-        return
-    ctx = multiprocessing.get_context("spawn")
-    with ctx.Pool(processes=workers, initializer=_worker_init) as pool:
-        for rec in pool.imap_unordered(_run_job, jobs, chunksize=1):
-            collect(rec)
+def _with_trace(out: Path, record: dict[str, Any], job: Mapping[str, Any]) -> dict[str, Any]:
+    """A finished record, with its trace read back from its file where the job records one."""
+    path = out / trace_file_name(record["seed"])
+    if job.get("record") and path.is_file():
+        return {**record, "trace": json.loads(path.read_text(encoding="utf-8"))["trace"]}
+    return record
 
 
 def _results_document(run: _Run, light_records: list[dict[str, Any]], total_wall: float) -> dict[str, Any]:
@@ -424,5 +559,6 @@ def _write_episode_files(
         files.update(figs.write_figures(light_records, recorded, out))
     files["results_json"] = RESULTS_JSON
     files["results_md"] = RESULTS_MD
+    files["results_html"] = RESULTS_HTML
     files["episodes_jsonl"] = EPISODES_JSONL
     return files

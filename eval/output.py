@@ -3,8 +3,9 @@
 Every file is written atomically (a temp file in the same directory, then ``os.replace``), so
 an interrupted run leaves either the old file or the new one, never half of one:
 
-* :func:`write_results`: ``results.json`` and its readable Markdown tables ``results.md``
-  (:mod:`eval.report`);
+* :func:`write_results`: ``results.json``, its readable Markdown tables ``results.md``
+  (:mod:`eval.report`) and its self-contained HTML page ``results.html`` (:mod:`eval.html_report`:
+  the summary, the folder's figures and videos embedded, a sortable table of the episodes);
 * :func:`write_trace`: ``episode_<seed>_trace.json``, the recorded episode's per-step trace;
 * :func:`append_json_line`: one line of ``episodes.jsonl``, flushed as each episode finishes;
 * :class:`VideoWriter`: ``episode_<seed>.mp4``.
@@ -29,6 +30,7 @@ from eval.report import results_markdown
 #: Names of the results files in the output folder.
 RESULTS_JSON = "results.json"
 RESULTS_MD = "results.md"
+RESULTS_HTML = "results.html"
 EPISODES_JSONL = "episodes.jsonl"
 
 
@@ -119,9 +121,15 @@ def write_trace(out: Path, record: Mapping[str, Any]) -> str:
 
 
 def write_results(out: Path, results: Mapping[str, Any]) -> None:
-    """Write ``results.json`` and ``results.md`` (its Markdown tables) into ``out``."""
+    """Write ``results.json``, ``results.md`` (its Markdown tables) and ``results.html`` into ``out``.
+
+    ``results.html`` embeds the PNG figures and MP4 videos already in ``out``: write them first.
+    """
+    from eval.html_report import write_results_html  # it imports this module
+
     atomic_write_json(out / RESULTS_JSON, results)
     atomic_write_text(out / RESULTS_MD, results_markdown(results))
+    write_results_html(out, results)
 
 
 class VideoWriter:

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Idempotent set-up of the hexdoor development environment.
 #
-#   1. Debian packages for headless MuJoCo rendering (OSMesa / EGL) and video (ffmpeg);
+#   1. Debian packages for headless MuJoCo rendering (OSMesa / EGL), video (ffmpeg) and the
+#      browser test of the HTML report (chromium);
 #      apt is skipped entirely when they are all installed already.
 #   2. A virtualenv in .venv (created with `python3 -m venv` if missing).
 #   3. pip upgraded, torch==2.13.0 first (the CPU wheel on this machine's disk),
@@ -35,7 +36,9 @@ EXTRAS="${HEXDOOR_EXTRAS:-dev,learn,train,ray}"
 [[ ",$EXTRAS," == *",train,"* ]] || EXTRAS="${EXTRAS:+$EXTRAS,}train"
 TORCH_SPEC="torch==2.13.0"
 # gcc and libc6-dev build the optional C kernels of the control layer (hexdoor_env/_fastpath.c).
-APT_PACKAGES=(libosmesa6 libegl1 libgl1 libglx-mesa0 libegl-mesa0 libgl1-mesa-dri ffmpeg gcc libc6-dev)
+# chromium (headless) runs the browser test of the HTML report results.html
+# (tests/test_html_report.py: the page's script runs without errors, the table sorts, a screenshot).
+APT_PACKAGES=(libosmesa6 libegl1 libgl1 libglx-mesa0 libegl-mesa0 libgl1-mesa-dri ffmpeg gcc libc6-dev chromium)
 
 log() { printf '[setup_env +%ss] %s\n' "$SECONDS" "$*"; }
 die() { printf '[setup_env] ERROR: %s\n' "$*" >&2; exit 1; }

@@ -1,0 +1,172 @@
+"""Episodes as Ray tasks: the ``ray`` backend of ``hexdoor eval`` and ``hexdoor sweep``.
+
+:func:`map_jobs_ray` runs each job of :func:`eval.harness.evaluate` (the keyword arguments of
+:func:`eval.episode.run_episode`) as one Ray task of one CPU, and hands each record to
+``collect`` as it arrives.  The episode is the same function of its seed as in the local
+process pool, so the records are the same in every field but the wall times.
+
+Crash isolation: an exception inside an episode is already recorded by :func:`run_episode` as
+outcome ``"crash"``.  A worker process that dies (killed, out of memory, a segfault in native
+code) is retried once by Ray (``max_retries=1``); if the retry dies too, the episode is recorded
+as a crash with Ray's error, so no episode is ever lost.
+
+:func:`connect` starts a local Ray instance (``address=None``: ``num_cpus`` CPUs, no dashboard)
+or joins a running cluster (``"auto"``, ``"HOST:PORT"`` or ``"ray://HOST:PORT"``).  An address
+where nothing listens is an error before any work starts, not a long hang.
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import traceback
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import contextmanager
+from typing import Any
+
+from eval.episode import _run_job
+from eval.records import CRASH
+
+#: How long :func:`check_address` waits for a cluster's port to answer.
+CONNECT_TIMEOUT_S = 2.0
+
+#: Retries of a task whose worker died, before the episode is recorded as a crash.
+MAX_RETRIES = 1
+
+
+def _host_port(address: str) -> tuple[str, int] | None:
+    """``(host, port)`` of a ``HOST:PORT`` or ``ray://HOST:PORT`` address; ``None`` for ``"auto"``.
+
+    Raises:
+        ValueError: an address of another form, naming it and the forms allowed.
+    """
+    if address == "auto":
+        return None
+    bare = address.removeprefix("ray://")
+    host, sep, port = bare.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise ValueError(
+            f"Ray address {address!r} must be 'auto', 'HOST:PORT' or 'ray://HOST:PORT' with a port in 1-65535"
+        )
+    return host, int(port)
+
+
+def check_address(address: str) -> None:
+    """Fail fast where nothing answers at ``address`` (a TCP connect of :data:`CONNECT_TIMEOUT_S`).
+
+    Raises:
+        ValueError: a malformed address, or one where no Ray cluster answers.
+    """
+    target = _host_port(address)
+    if target is None:
+        return
+    try:
+        with socket.create_connection(target, timeout=CONNECT_TIMEOUT_S):
+            pass
+    except OSError as exc:
+        raise ValueError(
+            f"cannot reach a Ray cluster at {address!r} ({exc}); start one with `ray start --head` "
+            "or leave the address out to run a local Ray instance"
+        ) from exc
+
+
+def _require_ray() -> Any:
+    try:
+        import ray
+    except ImportError as exc:  # the `ray` extra; make setup installs it
+        raise ImportError(
+            "the ray backend needs Ray: pip install -e '.[ray]' (make setup installs it)"
+        ) from exc
+    return ray
+
+
+@contextmanager
+def connect(address: str | None, num_cpus: int | None) -> Iterator[Any]:
+    """Ray, initialised for the duration of the block and shut down after it.
+
+    Args:
+        address: ``None`` for a new local instance with ``num_cpus`` CPUs, else a running
+            cluster's address (``num_cpus`` is then the cluster's business and ignored).
+        num_cpus: CPUs of the local instance (``None``: all of this machine's).
+
+    Raises:
+        ValueError: an unreachable or malformed address.
+        ImportError: Ray is not installed.
+    """
+    ray = _require_ray()
+    if address is not None:
+        check_address(address)
+    already = ray.is_initialized()  # a caller's own instance (a test's, a notebook's) is kept
+    if not already:
+        # Workers inherit the driver's rendering backend, which must precede their first mujoco import.
+        env_vars = {"MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+        try:
+            ray.init(
+                address=address,
+                num_cpus=num_cpus if address is None else None,
+                include_dashboard=False,
+                log_to_driver=False,
+                runtime_env={"env_vars": env_vars},
+            )
+        except ConnectionError as exc:
+            raise ValueError(f"cannot reach a Ray cluster at {address!r}: {exc}") from exc
+    try:
+        yield ray
+    finally:
+        if not already:
+            ray.shutdown()
+
+
+def _episode_task(job: dict[str, Any]) -> dict[str, Any]:
+    """One episode inside a Ray worker (single-threaded torch, as in the local pool's workers)."""
+    from eval.sb3_adapter import _worker_init
+
+    _worker_init()
+    return _run_job(job)
+
+
+def _lost_record(job: Mapping[str, Any], error: BaseException) -> dict[str, Any]:
+    """The record of an episode whose worker died on every try: a crash with Ray's error."""
+    return {
+        "seed": job.get("seed"),
+        "suite": job.get("suite"),
+        "policy": job.get("policy_spec"),
+        "outcome": CRASH,
+        "termination": CRASH,
+        "is_success": False,
+        "correct_outcome": False,
+        "error": (
+            f"the Ray worker running this episode died on each of {MAX_RETRIES + 1} tries "
+            f"({type(error).__name__}):\n" + "".join(traceback.format_exception(error))
+        ),
+        **({"tag": job["tag"]} if "tag" in job else {}),
+    }
+
+
+def map_jobs_ray(
+    jobs: list[dict[str, Any]],
+    collect: Callable[[dict[str, Any]], None],
+    *,
+    address: str | None = None,
+    num_cpus: int | None = None,
+) -> None:
+    """Run each job as a Ray task of one CPU and pass its record to ``collect`` as it finishes.
+
+    Args:
+        jobs: keyword arguments of :func:`eval.episode.run_episode`, one dict per episode.
+        collect: called with each record, in the order the episodes finish.
+        address: see :func:`connect`.
+        num_cpus: CPUs of a local instance (see :func:`connect`).
+    """
+    with connect(address, num_cpus) as ray:
+        task = ray.remote(num_cpus=1, max_retries=MAX_RETRIES, retry_exceptions=False)(_episode_task)
+        pending = {task.remote(job): job for job in jobs}
+        while pending:
+            done, _ = ray.wait(list(pending), num_returns=1)
+            for ref in done:
+                job = pending.pop(ref)
+                try:
+                    record = ray.get(ref)
+                except ray.exceptions.RayError as exc:  # the worker died twice (or its node did)
+                    record = _lost_record(job, exc)
+                collect(record)
