@@ -85,8 +85,9 @@ def connect(address: str | None, num_cpus: int | None) -> Iterator[Any]:
     """Ray, initialised for the duration of the block and shut down after it.
 
     Args:
-        address: ``None`` for a new local instance with ``num_cpus`` CPUs, else a running
-            cluster's address (``num_cpus`` is then the cluster's business and ignored).
+        address: a running cluster's address (``num_cpus`` is then the cluster's business and
+            ignored); ``None``: the ``RAY_ADDRESS`` environment variable's, else a new local
+            instance with ``num_cpus`` CPUs.
         num_cpus: CPUs of the local instance (``None``: all of this machine's).
 
     Raises:
@@ -94,6 +95,7 @@ def connect(address: str | None, num_cpus: int | None) -> Iterator[Any]:
         ImportError: Ray is not installed.
     """
     ray = _require_ray()
+    address = address or os.environ.get("RAY_ADDRESS") or None  # as ray.init itself would read it
     if address is not None:
         check_address(address)
     already = ray.is_initialized()  # a caller's own instance (a test's, a notebook's) is kept
