@@ -12,11 +12,13 @@ as a crash with Ray's error, so no episode is ever lost.
 
 :func:`connect` starts a local Ray instance (``address=None``: ``num_cpus`` CPUs, no dashboard)
 or joins a running cluster (``"auto"``, ``"HOST:PORT"`` or ``"ray://HOST:PORT"``).  An address
-where nothing listens is an error before any work starts, not a long hang.
+where nothing listens is an error before any work starts, not a long hang.  ``hexdoor tune`` and
+``hexdoor train --seeds`` (:mod:`train.tune`, :mod:`train.seeds`) connect through it too.
 """
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import socket
 import traceback
@@ -33,22 +35,35 @@ CONNECT_TIMEOUT_S = 2.0
 #: Retries of a task whose worker died, before the episode is recorded as a crash.
 MAX_RETRIES = 1
 
+#: The GCS port of ``ray start --head`` and the Ray Client server's port, where an address has none.
+_DEFAULT_GCS_PORT = 6379
+_DEFAULT_CLIENT_PORT = 10001
+
 
 def _host_port(address: str) -> tuple[str, int] | None:
-    """``(host, port)`` of a ``HOST:PORT`` or ``ray://HOST:PORT`` address; ``None`` for ``"auto"``.
+    """``(host, port)`` of a ``HOST[:PORT]`` or ``ray://HOST[:PORT]`` address; ``None``: auto/local.
 
     Raises:
-        ValueError: an address of another form, naming it and the forms allowed.
+        ValueError: an empty address or a port that is not a number in 1-65535.
     """
-    if address == "auto":
+    text = address.strip()
+    if not text:
+        raise ValueError("the Ray address is empty: give HOST:PORT of a Ray cluster, or leave it out")
+    if text in ("auto", "local"):
         return None
-    bare = address.removeprefix("ray://")
-    host, sep, port = bare.rpartition(":")
-    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+    client = text.startswith("ray://")
+    rest = text.removeprefix("ray://").rstrip("/")
+    host, sep, port = rest.rpartition(":")
+    if not sep:
+        host, port = rest, ""
+    if not port:
+        return host, _DEFAULT_CLIENT_PORT if client else _DEFAULT_GCS_PORT
+    if not port.isdigit() or not 0 < int(port) < 65536:
         raise ValueError(
-            f"Ray address {address!r} must be 'auto', 'HOST:PORT' or 'ray://HOST:PORT' with a port in 1-65535"
+            f"Ray address {address!r}: the port {port!r} is not a number in 1-65535 "
+            "(use 'auto', 'local', HOST:PORT or ray://HOST:PORT)"
         )
-    return host, int(port)
+    return host or "127.0.0.1", int(port)
 
 
 def check_address(address: str) -> None:
@@ -65,53 +80,60 @@ def check_address(address: str) -> None:
             pass
     except OSError as exc:
         raise ValueError(
-            f"cannot reach a Ray cluster at {address!r} ({exc}); start one with `ray start --head` "
-            "or leave the address out to run a local Ray instance"
-        ) from exc
+            f"cannot reach a Ray cluster at {address} ({exc}); start one there with `ray start --head`, "
+            "or leave the address out for a local Ray instance"
+        ) from None
 
 
-def _require_ray() -> Any:
-    try:
-        import ray
-    except ImportError as exc:  # the `ray` extra; make setup installs it
+def require(*modules: str) -> None:
+    """Fail with the install command where one of ``modules`` (``"ray"``, ``"optuna"``) is missing.
+
+    Raises:
+        ImportError: a module is not installed (the ``ray`` extra installs both).
+    """
+    missing = [name for name in modules if importlib.util.find_spec(name) is None]
+    if missing:
         raise ImportError(
-            "the ray backend needs Ray: pip install -e '.[ray]' (make setup installs it)"
-        ) from exc
-    return ray
+            f"{' and '.join(missing)} not installed: pip install -c constraints.txt -e '.[ray]' (make setup)"
+        )
 
 
 @contextmanager
-def connect(address: str | None, num_cpus: int | None) -> Iterator[Any]:
-    """Ray, initialised for the duration of the block and shut down after it.
+def connect(address: str | None, num_cpus: int | None = None) -> Iterator[Any]:
+    """Ray, initialised for the duration of the block (and shut down after it if this started it).
 
     Args:
-        address: a running cluster's address (``num_cpus`` is then the cluster's business and
-            ignored); ``None``: the ``RAY_ADDRESS`` environment variable's, else a new local
-            instance with ``num_cpus`` CPUs.
-        num_cpus: CPUs of the local instance (``None``: all of this machine's).
+        address: a running cluster's address (``"auto"``, ``HOST:PORT``, ``ray://HOST:PORT``;
+            ``num_cpus`` is then the cluster's business); ``None``: the ``RAY_ADDRESS``
+            environment variable's, else a new local instance of ``num_cpus`` CPUs (default: all
+            of this machine's), as is ``"local"``.  An instance this process already runs (a
+            test's, a notebook's) is used as it is and left running.
+        num_cpus: CPUs of a local instance.
 
     Raises:
         ValueError: an unreachable or malformed address.
         ImportError: Ray is not installed.
     """
-    ray = _require_ray()
-    address = address or os.environ.get("RAY_ADDRESS") or None  # as ray.init itself would read it
-    if address is not None:
-        check_address(address)
-    already = ray.is_initialized()  # a caller's own instance (a test's, a notebook's) is kept
+    require("ray")
+    import ray
+
+    address = address or os.environ.get("RAY_ADDRESS") or "local"
+    already = ray.is_initialized()
     if not already:
-        # Workers inherit the driver's rendering backend, which must precede their first mujoco import.
-        env_vars = {"MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+        check_address(address)
+        # Workers get the driver's rendering backend, which must precede their first mujoco import.
+        runtime_env = {"env_vars": {"MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}}
+        local = address == "local"  # "local", not None: None would join a `ray start` cluster
         try:
             ray.init(
                 address=address,
-                num_cpus=num_cpus if address is None else None,
-                include_dashboard=False,
+                num_cpus=(num_cpus or os.cpu_count() or 1) if local else None,
+                include_dashboard=False if local else None,
                 log_to_driver=False,
-                runtime_env={"env_vars": env_vars},
+                runtime_env=runtime_env,
             )
-        except ConnectionError as exc:
-            raise ValueError(f"cannot reach a Ray cluster at {address!r}: {exc}") from exc
+        except (ConnectionError, TimeoutError) as exc:
+            raise ValueError(f"cannot reach a Ray cluster at {address} ({exc})") from exc
     try:
         yield ray
     finally:

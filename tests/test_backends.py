@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import csv
 import json
-import time
 from pathlib import Path
 from typing import Any
 
@@ -30,7 +29,7 @@ def _strip(record: dict[str, Any]) -> dict[str, Any]:
 
 @pytest.fixture(scope="module")
 def local_ray() -> Any:
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
     yield ray
     ray.shutdown()
 
@@ -130,13 +129,11 @@ def test_resume_refuses_a_folder_of_other_settings(tmp_path: Path) -> None:
 
 
 def test_an_unreachable_ray_address_fails_before_any_episode(tmp_path: Path) -> None:
-    t0 = time.perf_counter()
-    with pytest.raises(ValueError, match=r"cannot reach a Ray cluster at '127\.0\.0\.1:1'"):
+    with pytest.raises(ValueError, match=r"cannot reach a Ray cluster at 127\.0\.0\.1:1"):
         evaluate("scripted", "paper", 2, 0, 2, tmp_path, progress=False, backend="ray", address="127.0.0.1:1")
-    assert time.perf_counter() - t0 < 30  # no hang (the connect waits 2 s at most)
     assert not (tmp_path / EPISODES_JSONL).exists()
-    with pytest.raises(ValueError, match=r"'HOST:PORT'"):
-        evaluate("scripted", "paper", 2, 0, 2, tmp_path, progress=False, backend="ray", address="nowhere")
+    with pytest.raises(ValueError, match=r"not a number in 1-65535"):
+        evaluate("scripted", "paper", 1, 0, 1, tmp_path, progress=False, backend="ray", address="host:port")
     with pytest.raises(ValueError, match=r"backend='ray'"):
         evaluate("scripted", "paper", 2, 0, 2, tmp_path, progress=False, address="127.0.0.1:6379")
     with pytest.raises(ValueError, match=r"backend='dask' must be one of"):

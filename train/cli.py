@@ -8,6 +8,7 @@ Examples::
     hexdoor train --algo ppo --env HexDoorLocateHandle-v0 --resume logs/ppo/HexDoorLocateHandle-v0_1
     hexdoor train --algo recurrent_ppo --env HexDoorLocateHandle-v0 --max-episode-steps 3000
     hexdoor train --algo ppo --env HexDoorLocateHandle-v0 --frame-stack 4
+    hexdoor train --algo ppo --env HexDoorLocateHandleGuarded-v0 --seeds 1,2,3 --backend ray
     hexdoor train --algo bc --env HexDoorLocateHandle-v0 --dataset hexdoor/locate-handle/expert-v0
     hexdoor train --algo ppo --env HexDoorLocateHandle-v0 --init logs/bc/HexDoorLocateHandle-v0_1
     hexdoor train --algo dagger --env HexDoorLocateHandleMemory-v0 --seed 9000 \
@@ -17,7 +18,9 @@ Examples::
 Hyperparameters come from ``train/hyperparams/<algo>.yml`` (keyed by env id, as in
 rl-baselines3-zoo); ``--hyperparams key=value`` overrides them.  Each run writes
 ``logs/<algo>/<env>_<n>/`` (see :mod:`train.trainer`).  At the end it prints the
-training throughput in env steps per second.
+training throughput in env steps per second.  ``--seeds S1,S2,...`` trains one run per seed,
+here or as Ray tasks (``--backend ray``), and aggregates their curves (:mod:`train.seeds`);
+``hexdoor tune`` (:mod:`train.tune`) searches the hyperparameters.
 """
 
 from __future__ import annotations
@@ -44,7 +47,23 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--env", required=True, help="env id, e.g. HexDoorLocateHandle-v0, HexDoorLocateDoor-v0")
     p.add_argument("--timesteps", type=int, default=None, help="env steps to train (default: the yml's)")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
+    seeds = p.add_mutually_exclusive_group()
+    seeds.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
+    seeds.add_argument(
+        "--seeds",
+        default=None,
+        metavar="S1,S2,...",
+        help="train the configuration once per seed, each a run folder as --seed makes it, then write "
+        "seeds_<env>.png and seeds_summary.json into the log folder (train/seeds.py)",
+    )
+    p.add_argument(
+        "--backend",
+        choices=["local", "ray"],
+        default=None,
+        help="with --seeds: local runs the seeds one after another here (default); ray runs one Ray "
+        "task per seed with the run's n_envs CPUs",
+    )
+    p.add_argument("--address", default=None, help="with --backend ray: a Ray cluster's HOST:PORT")
     p.add_argument("--n-envs", type=int, default=None, help="parallel envs (default: the yml's)")
     p.add_argument(
         "--residual",
@@ -105,10 +124,33 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _seeds_error(args: argparse.Namespace) -> str | None:
+    """What is wrong with ``--seeds``, ``--backend`` and ``--address`` together; None: nothing."""
+    if args.seeds is None:
+        if args.backend is not None or args.address is not None:
+            return "--backend and --address run several seeds: give --seeds S1,S2,..."
+        return None
+    if args.algo in ("bc", "dagger"):
+        return f"--seeds trains ppo, sac or recurrent_ppo runs, not --algo {args.algo}"
+    if args.address is not None and args.backend != "ray":
+        return "--address is a Ray cluster's: add --backend ray"
+    from train.seeds import parse_seeds
+
+    try:
+        parse_seeds(args.seeds)
+    except ValueError as exc:
+        return str(exc)
+    return None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``hexdoor train`` with ``argv`` (default: ``sys.argv[1:]``); returns the exit status."""
     args_list = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(args_list)
+    error = _seeds_error(args)
+    if error is not None:
+        print(f"hexdoor train: {error}", file=sys.stderr)
+        return 2
     if args.algo == "bc":
         from train.bc import run_cli
 
@@ -148,6 +190,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             verbose=args.verbose,
             command=["hexdoor", "train", *args_list],
         )
+        if args.seeds is not None:
+            from train.seeds import run_seeds_cli
+
+            return run_seeds_cli(args, args_list, config)
         result = train(config)
     except (ValueError, FileNotFoundError) as exc:
         print(f"hexdoor train: {exc}", file=sys.stderr)

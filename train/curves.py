@@ -9,6 +9,9 @@ Reads what :mod:`train.trainer` writes into a run folder (``logs/<algo>/<env>_<n
 * ``eval/evaluations.npz``: ``EvalCallback``'s periodic evaluations (deterministic policy),
   drawn as points.
 
+:func:`plot_seed_curves` draws the runs of one configuration under several seeds as their mean
+and min-max band (``hexdoor train --seeds``, train/seeds.py).
+
 Run ``python -m train.curves --out FIG.png RUN_DIR[=LABEL] ...`` for one figure with a
 curve per run; it also prints a short table (episodes, steps, last-window success and
 return) for the note.
@@ -135,6 +138,48 @@ def plot_curves(curves: Sequence[Curve], out: str | Path, title: str = "", windo
     ax_s.legend(fontsize=8, loc="best")
     note = "(lines: training episodes; dots: deterministic evaluations)"
     fig.suptitle(f"{title}  {note}" if title else note)
+    fig.tight_layout()
+    path = Path(out)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    return path
+
+
+def plot_seed_curves(
+    curves: Sequence[Curve], out: str | Path, title: str = "", window: int = WINDOW, points: int = 200
+) -> Path:
+    """Runs of one configuration under several seeds: success rate and return against env steps.
+
+    Each run is a thin line (the rolling mean of its last ``window`` training episodes); the thick
+    line is their mean and the band their min-max spread, at ``points`` env-step values over the
+    range every run covers (from the latest first episode to the earliest last one).  Runs
+    without an episode are left out.  Returns the path.
+    """
+    fig = Figure(figsize=(11, 4), dpi=110)
+    ax_s, ax_r = fig.subplots(1, 2)
+    drawn = [c for c in curves if len(c.steps)]
+    series = [(100 * rolling_mean(c.successes, window), rolling_mean(c.returns, window)) for c in drawn]
+    for k, (curve, (success, ret)) in enumerate(zip(drawn, series, strict=True)):
+        ax_s.plot(curve.steps, success, color=f"C{k}", lw=0.8, alpha=0.6, label=curve.label)
+        ax_r.plot(curve.steps, ret, color=f"C{k}", lw=0.8, alpha=0.6, label=curve.label)
+    lo = max((float(c.steps[0]) for c in drawn), default=0.0)
+    hi = min((float(c.steps[-1]) for c in drawn), default=-1.0)
+    if drawn and hi >= lo:  # the env steps that every run covers
+        grid = np.linspace(lo, hi, points)
+        for ax, which in ((ax_s, 0), (ax_r, 1)):
+            stack = np.array([np.interp(grid, c.steps, s[which]) for c, s in zip(drawn, series, strict=True)])
+            ax.fill_between(
+                grid, stack.min(axis=0), stack.max(axis=0), color="k", alpha=0.15, lw=0, label="min-max"
+            )
+            ax.plot(grid, stack.mean(axis=0), color="k", lw=2, label=f"mean of {len(drawn)}")
+    ax_s.set_ylabel(f"training success rate (%, last {window} episodes)")
+    ax_s.set_ylim(-3, 103)
+    ax_r.set_ylabel(f"training return (mean of last {window} episodes)")
+    for ax in (ax_s, ax_r):
+        ax.set_xlabel("env steps (all workers)")
+        ax.grid(alpha=0.3)
+    ax_s.legend(fontsize=8, loc="best")
+    fig.suptitle(title or f"{len(curves)} seeds")
     fig.tight_layout()
     path = Path(out)
     path.parent.mkdir(parents=True, exist_ok=True)

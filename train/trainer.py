@@ -303,6 +303,11 @@ class TrainConfig:
     progress: bool = True
     verbose: int = 0
     command: list[str] | None = None
+    # The run folder itself (created; it must not exist yet) instead of <log_folder>/<algo>/<env_id>_<n>:
+    # train/tune.py's trial folders.
+    run_dir: Path | None = None
+    # More SB3 callbacks for learn() (train/tune.py's reports to Ray Tune); not recorded in config.yml.
+    callbacks: list[Any] = field(default_factory=list)
 
 
 @dataclass
@@ -706,7 +711,11 @@ def train(config: TrainConfig) -> TrainResult:
     plan = _plan(config)
     torch.set_num_threads(max(1, config.threads))
     set_random_seed(config.seed)
-    run_dir = next_run_dir(config.log_folder, config.algo, config.env_id)
+    if config.run_dir is not None:
+        run_dir = Path(config.run_dir)
+        run_dir.mkdir(parents=True, exist_ok=False)
+    else:
+        run_dir = next_run_dir(config.log_folder, config.algo, config.env_id)
     (run_dir / "monitor").mkdir()
     tensorboard = importlib.util.find_spec("tensorboard") is not None
     tb_note = (
@@ -733,7 +742,7 @@ def train(config: TrainConfig) -> TrainResult:
             deterministic=True,
             verbose=config.verbose,
         )
-        callbacks: list[Any] = [eval_cb]
+        callbacks: list[Any] = [eval_cb, *config.callbacks]
         if config.critic_warmup > 0:
             callbacks.append(_finetune().CriticWarmupCallback(config.critic_warmup))
         if plan.curriculum is not None:
