@@ -214,7 +214,8 @@ class Scenario:
             (``door_stop``), and the robot's legs and body collide with the leaf.  Either way the
             door angle is positive open.  A push door's :meth:`door_parameters` and scene are
             exactly those of before the field existed.  The layout and its measurements are in
-            ``hexdoor_env/assets/README.md``.  (The expert does not open pull doors yet.)
+            ``hexdoor_env/assets/README.md``.  (The expert tells a pull door by force and pulls it
+            open, but does not yet go through it.)
 
     The handle-height band (``handle_height``) is computed for the default radii; the largest
     radii allowed take 0.5 mm (neck) and 1.5 mm (lever) of its 10 mm margins.  The neck length

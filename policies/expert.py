@@ -17,7 +17,11 @@ through the 6-D virtual body wrench.  Phases, as in ``docs/paper.md``
    that fails too, stop with a reason.
 4. ``open_door``: turn the handle along the arc of Eq. (18) until its end stop
    is felt, then push forward; a push force above ``blocked_force`` that makes no
-   progress means the door is blocked: request a safe stop.
+   progress means the door is blocked: request a safe stop.  Not told which way the door
+   opens, the expert first tries the other way (``pull_door``): with the lever held, it pulls
+   the handle along its arc about the estimated hinge axis; a leaf that follows is a pull door
+   (it stops there, ``pull_door_cannot_pass``: the walk round the leaf is not written yet), one
+   that gives neither way is ``door_blocked``.
 5. ``walk_through``: release the handle over its top keeping the tool on the door
    (Eq. 19), walk sideways until the robot's side lines up with the handle
    (Eq. 20; ``walk_inset`` beyond it) and walk forward through the doorway (Eq. 21).
@@ -50,7 +54,16 @@ FloatArray = NDArray[np.float64]
 Script = Generator[FloatArray, FloatArray, Any]
 
 
-PHASES = ("locate_door", "align", "locate_handle", "open_door", "walk_through", "done", "stopped")
+PHASES = (
+    "locate_door",
+    "align",
+    "locate_handle",
+    "open_door",
+    "walk_through",
+    "done",
+    "stopped",
+    "pull_door",
+)
 
 
 def _spring_force(arc_forces: list[tuple[float, float]], turned: float) -> float:
@@ -800,7 +813,12 @@ class ExpertPolicy:
             if self.wrench[2] > p.blocked_force:
                 stalled_steps += 1
                 if stalled_steps >= 3:  # three steps in a row: not a transient
-                    raise _Stop("door_blocked")
+                    travel = float((self.position - start) @ forward)
+                    self.estimates["push_stall_travel"] = travel
+                    if not (p.pull_doors and travel < p.pull_detect_travel):
+                        raise _Stop("door_blocked")
+                    # No give at all with the handle turned: a door stop, perhaps. Pull instead.
+                    yield from self._pull_door(press)
             else:
                 stalled_steps = 0
             offset = self.position - press
@@ -811,6 +829,52 @@ class ExpertPolicy:
         if hold < p.push_hold_force:
             raise _Stop("door_blocked")
         self.push_end = self.position
+
+    def _pull_door(self, press: FloatArray) -> Script:
+        """Pull door: with the lever held down, pull the handle along its arc about the hinge axis.
+
+        The handle's point circles the estimated hinge axis, ``R = pull_hinge_radius`` from it on
+        the side away from the handle: with ``u`` the door's in-plane direction from hinge to
+        handle and ``n`` the door normal toward the robot, the point at opening angle ``theta`` is
+        ``hinge + R (cos(theta) u + sin(theta) n)``, and the body keeps its offset from it (the
+        rod in the door-lever gap, pressed down on the lever).  ``theta`` advances at
+        ``pull_speed / R`` while the body keeps up; a pull force above ``pull_blocked_force`` for
+        three steps in a row is a door that gives neither way (``door_blocked``).
+
+        A leaf that follows to ``pull_gap_angle`` is a pull door (``estimates["opening"]``), and
+        the expert stops there (``pull_door_cannot_pass``): the walk around the opening leaf is not
+        part of it yet (``docs/pull_doors.md``).
+
+        Raises:
+            _Stop: ``door_blocked`` (no give either way) or ``pull_door_cannot_pass``.
+        """
+        self._set_phase("pull_door")
+        p = self.params
+        right, _, forward = self._door_axes()
+        toward_robot = -forward
+        u = self.handle_side * right  # hinge -> handle, in the door plane
+        radius = p.pull_hinge_radius
+        hinge = self.handle_origin - radius * u
+        offset = press - self.handle_origin  # body relative to the handle point, held
+        theta = 0.0
+        pulled_steps = 0
+        while theta < p.pull_gap_angle:
+            self._check_timeout()
+            if -self.wrench[2] > p.pull_blocked_force:
+                pulled_steps += 1
+                if pulled_steps >= 3:
+                    self.estimates["pull_blocked_force"] = float(-self.wrench[2])
+                    raise _Stop("door_blocked")
+            else:
+                pulled_steps = 0
+            point = hinge + radius * (np.cos(theta) * u + np.sin(theta) * toward_robot)
+            target = point + offset
+            if np.linalg.norm(target - self.position) < 0.004:
+                theta += p.pull_speed * self.step_dt / radius
+            yield self._servo(target, p.travel_speed)
+        self.estimates["opening"] = "pull"
+        self.estimates["pull_angle_deg"] = float(np.rad2deg(theta))
+        raise _Stop("pull_door_cannot_pass")
 
     def _confirm_turn(self, turned: float, arc_forces: list[tuple[float, float]]) -> None:
         """Believe the end stop only after an arc that felt like a lever turning (see ExpertParams).

@@ -115,6 +115,19 @@ class ExpertParams:
         0.045  # m, forward push with the handle held (the bolt clears the strike after ~4 cm)
     )
     blocked_force: float = 120.0  # N, F_z while pushing that means the door is blocked
+    # Pull doors (the paper: "with some revisions on the trajectory planning"). A push that stalls
+    # against ``blocked_force`` before ``pull_detect_travel`` of travel, with the handle turned,
+    # may be a pull door on its stop: the expert then pulls, the lever held, along the arc of the
+    # handle about the estimated hinge axis (``pull_hinge_radius`` from the handle, on the side
+    # away from it: the paper's door, 1.068 m). A pull that meets ``pull_blocked_force`` for three
+    # steps without the leaf following is a door that opens neither way: door_blocked.
+    pull_doors: bool = True
+    # m of push travel under which a stall may be a door stop (20 mm measured at a pull door)
+    pull_detect_travel: float = 0.03
+    pull_hinge_radius: float = 1.068  # m, prior handle-to-hinge distance
+    pull_speed: float = 0.04  # m/s of the handle along its arc
+    pull_blocked_force: float = 80.0  # N, -F_z (the tool pulled toward the door) that means no give
+    pull_gap_angle: float = 0.35  # rad, the leaf's opening at which the pull hands over
     release_height: float = 0.08  # m, h of Eq. (19): over the handle top
     door_hold_speed: float = 0.012  # m/s, forward creep that keeps the tool on the door (Eq. 20)
     door_side_speed: float = 0.06  # m/s, moves along the door with the tool on it (Eqs 19-20)
@@ -139,6 +152,7 @@ class ExpertParams:
             "locate_handle": 160.0,
             "open_door": 40.0,
             "walk_through": 90.0,
+            "pull_door": 60.0,
         }
     )  # s of simulated time per phase
 

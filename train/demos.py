@@ -124,6 +124,7 @@ PHASE_CODES: Mapping[str, int] = {
     "walk_through": 4,
     "done": 5,
     "stopped": 6,
+    "pull_door": 7,
 }
 UNKNOWN_CODE = -1
 #: Info keys every env has (the env's ``reward_*`` terms follow them).
