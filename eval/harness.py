@@ -464,11 +464,11 @@ def run_jobs(
             bar.update(1)
 
         try:
-            if backend == "ray":
+            if backend == "ray" and todo:
                 from eval.ray_backend import map_jobs_ray
 
                 map_jobs_ray(todo, collect, address=address, num_cpus=workers)
-            else:
+            elif todo:
                 map_jobs_local(todo, workers, collect)
         finally:
             bar.close()
