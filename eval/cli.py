@@ -258,7 +258,7 @@ def _eval(args: argparse.Namespace) -> int:
     print(
         f"  total wall time               {results['total_wall_time_s']:.1f} s ({results['workers']} workers)"
     )
-    print(f"  results in {args.out}/results.json and results.md")
+    print(f"  results in {args.out}/results.json, results.md and results.html")
     return 0
 
 

@@ -230,3 +230,23 @@ def test_a_sweep_on_ray_gives_the_local_records(local_ray: Any, tmp_path: Path) 
         backend="ray",
     )
     assert [_strip(r) for r in on_ray["records"]] == [_strip(r) for r in local["records"]]
+
+
+def test_the_cli_refuses_bad_sweeps_and_addresses_before_any_episode(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from eval.cli import main
+
+    sweep = ["sweep", "--policy", "scripted", "--episodes-per-cell", "1", "--out", str(tmp_path / "s")]
+    assert main([*sweep, "--grid", "door_colour=1,2"]) == 2
+    assert "unknown scenario field 'door_colour'" in capsys.readouterr().err
+    assert main([*sweep, "--grid", "door_yaw_deg=-90:90:45"]) == 2
+    assert "door_yaw_deg" in capsys.readouterr().err
+    assert main([*sweep]) == 2
+    assert "at least one --grid or --random" in capsys.readouterr().err
+    ev = ["eval", "--policy", "scripted", "--episodes", "1", "--out", str(tmp_path / "e")]
+    assert main([*ev, "--backend", "ray", "--address", "127.0.0.1:1"]) == 2
+    assert "cannot reach a Ray cluster at 127.0.0.1:1" in capsys.readouterr().err
+    assert main([*ev, "--resume"]) == 2
+    assert "eval_settings.json" in capsys.readouterr().err
+    assert not any((tmp_path / "s").glob("*.jsonl")) and not any((tmp_path / "e").glob("*.jsonl"))
