@@ -321,25 +321,34 @@ def _trace_row(t: float, phase: str, obs: NDArray[Any], info: Mapping[str, Any])
     }
 
 
+def crash_record(job: Mapping[str, Any], error: str) -> dict[str, Any]:
+    """The record of a job's episode that ended without one of its own: a crash with ``error``.
+
+    Used where :func:`run_episode` itself failed, and by the backends where the worker process
+    running it died (:mod:`eval.local_backend`, :mod:`eval.ray_backend`).
+    """
+    return {
+        "seed": job.get("seed"),
+        "suite": job.get("suite"),
+        "policy": job.get("policy_spec"),
+        "outcome": CRASH,
+        "termination": CRASH,
+        "is_success": False,
+        "correct_outcome": False,
+        "error": error,
+        **({"tag": job["tag"]} if "tag" in job else {}),
+    }
+
+
 def _run_job(job: dict[str, Any]) -> dict[str, Any]:
     """Run one job of :func:`eval.harness.evaluate` (module level so that ``spawn`` workers can pickle it).
 
     A job is the keyword arguments of :func:`run_episode`, and optionally a ``tag`` (any JSON
     value, e.g. a sweep's cell) that is copied into the record.
     """
-    job = dict(job)
-    tagged = {"tag": job.pop("tag")} if "tag" in job else {}
+    kwargs = {k: v for k, v in job.items() if k != "tag"}
     try:
-        return {**run_episode(**job), **tagged}
+        record = run_episode(**kwargs)
     except Exception:  # run_episode catches everything; this is the last line of defence
-        return {
-            "seed": job.get("seed"),
-            "suite": job.get("suite"),
-            "policy": job.get("policy_spec"),
-            "outcome": CRASH,
-            "termination": CRASH,
-            "is_success": False,
-            "correct_outcome": False,
-            "error": traceback.format_exc(),
-            **tagged,
-        }
+        return crash_record(job, traceback.format_exc())
+    return {**record, **({"tag": job["tag"]} if "tag" in job else {})}

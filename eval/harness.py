@@ -389,24 +389,34 @@ def read_finished(stream: Path) -> dict[int, dict[str, Any]]:
     return finished
 
 
+def start_or_check_settings(path: Path, settings: Mapping[str, Any], resume: bool) -> None:
+    """Write a run's settings to ``path``, or (``resume``) check them against the file's.
+
+    Raises:
+        ValueError: ``resume`` where the file is missing, or where its settings differ (naming
+            each differing key with both values).
+    """
+    if not resume:
+        atomic_write_json(path, settings)
+        return
+    if not path.is_file():
+        raise ValueError(f"resume: {path.parent} holds no {path.name} (not a folder of this kind of run)")
+    before = json.loads(path.read_text(encoding="utf-8"))
+    differ = sorted(k for k in settings if before.get(k) != settings[k])
+    if differ:
+        shown = ", ".join(f"{k}: {before.get(k)!r} there, {settings[k]!r} now" for k in differ)
+        raise ValueError(f"resume: the run in {path.parent} has other settings ({shown})")
+
+
 def _start_or_resume(out: Path, run: _Run, resume: bool) -> dict[int, dict[str, Any]]:
     """Write the run's settings, or check them against the folder's; the episodes already finished.
 
     Raises:
         ValueError: ``resume`` into a folder whose settings differ (naming them), or that has none.
     """
-    settings = _settings(run)
-    path = out / EVAL_SETTINGS_JSON
+    start_or_check_settings(out / EVAL_SETTINGS_JSON, _settings(run), resume)
     if not resume:
-        atomic_write_json(path, settings)
         return {}
-    if not path.is_file():
-        raise ValueError(f"resume: {out} holds no {EVAL_SETTINGS_JSON} (not an evaluation folder)")
-    before = json.loads(path.read_text(encoding="utf-8"))
-    differ = sorted(k for k in settings if before.get(k) != settings[k])
-    if differ:
-        shown = ", ".join(f"{k}: {before.get(k)!r} there, {settings[k]!r} now" for k in differ)
-        raise ValueError(f"resume: the run in {out} has other settings ({shown})")
     seeds = {run.seed + i for i in range(run.episodes)}
     return {s: r for s, r in read_finished(out / EPISODES_JSONL).items() if s in seeds}
 

@@ -21,27 +21,17 @@ from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wai
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
-from eval.episode import _run_job
-from eval.records import CRASH
+from eval.episode import _run_job, crash_record
 from eval.sb3_adapter import _worker_init
 
 
 def _dead_worker_record(job: Mapping[str, Any], error: BaseException) -> dict[str, Any]:
     """The record of an episode whose worker process died on its try and on its retry."""
-    return {
-        "seed": job.get("seed"),
-        "suite": job.get("suite"),
-        "policy": job.get("policy_spec"),
-        "outcome": CRASH,
-        "termination": CRASH,
-        "is_success": False,
-        "correct_outcome": False,
-        "error": (
-            "the worker process running this episode died on its try and on its retry alone "
-            f"({type(error).__name__}):\n" + "".join(traceback.format_exception(error))
-        ),
-        **({"tag": job["tag"]} if "tag" in job else {}),
-    }
+    return crash_record(
+        job,
+        "the worker process running this episode died on its try and on its retry alone "
+        f"({type(error).__name__}):\n" + "".join(traceback.format_exception(error)),
+    )
 
 
 def _pool(workers: int) -> ProcessPoolExecutor:

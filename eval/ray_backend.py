@@ -26,8 +26,7 @@ from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from typing import Any
 
-from eval.episode import _run_job
-from eval.records import CRASH
+from eval.episode import _run_job, crash_record
 
 #: How long :func:`check_address` waits for a cluster's port to answer.
 CONNECT_TIMEOUT_S = 2.0
@@ -151,20 +150,11 @@ def _episode_task(job: dict[str, Any]) -> dict[str, Any]:
 
 def _lost_record(job: Mapping[str, Any], error: BaseException) -> dict[str, Any]:
     """The record of an episode whose worker died on every try: a crash with Ray's error."""
-    return {
-        "seed": job.get("seed"),
-        "suite": job.get("suite"),
-        "policy": job.get("policy_spec"),
-        "outcome": CRASH,
-        "termination": CRASH,
-        "is_success": False,
-        "correct_outcome": False,
-        "error": (
-            f"the Ray worker running this episode died on each of {MAX_RETRIES + 1} tries "
-            f"({type(error).__name__}):\n" + "".join(traceback.format_exception(error))
-        ),
-        **({"tag": job["tag"]} if "tag" in job else {}),
-    }
+    return crash_record(
+        job,
+        f"the Ray worker running this episode died on each of {MAX_RETRIES + 1} tries "
+        f"({type(error).__name__}):\n" + "".join(traceback.format_exception(error)),
+    )
 
 
 def map_jobs_ray(

@@ -50,7 +50,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from eval.harness import _check_backend, run_jobs
+from eval.harness import _check_backend, run_jobs, start_or_check_settings
 from eval.loading import resolve_env, resolve_policy
 from eval.output import atomic_path, atomic_write_json, atomic_write_text, to_jsonable
 from eval.records import without_trace
@@ -295,18 +295,9 @@ def run_sweep(
 
 
 def _start_or_resume(out: Path, settings: Mapping[str, Any], resume: bool) -> dict[tuple[str, int], Any]:
-    path = out / SWEEP_SETTINGS_JSON
-    if not resume:
-        atomic_write_json(path, settings)
-        return {}
-    if not path.is_file():
-        raise ValueError(f"resume: {out} holds no {SWEEP_SETTINGS_JSON} (not a sweep folder)")
-    before = json.loads(path.read_text(encoding="utf-8"))
-    differ = sorted(k for k in settings if before.get(k) != settings[k])
-    if differ:
-        raise ValueError(f"resume: the sweep in {out} has other settings: {differ}")
+    start_or_check_settings(out / SWEEP_SETTINGS_JSON, settings, resume)
     stream = out / SWEEP_EPISODES_JSONL
-    lines = stream.read_text(encoding="utf-8").splitlines() if stream.is_file() else []
+    lines = stream.read_text(encoding="utf-8").splitlines() if resume and stream.is_file() else []
     finished: dict[tuple[str, int], Any] = {}
     for line in lines:
         try:

@@ -208,7 +208,7 @@ def test_a_two_by_two_sweep_writes_its_table_and_maps_and_resumes(tmp_path: Path
     again = run_sweep("scripted", axes, 2, 0, tmp_path, resume=True, **kwargs)
     assert len(again["records"]) == 8
     assert sum(r["steps"] == -7 for r in again["records"]) == 1  # nothing was run again
-    with pytest.raises(ValueError, match=r"other settings: \['episodes_per_cell'\]"):
+    with pytest.raises(ValueError, match=r"other settings \(episodes_per_cell: 2 there, 3 now\)"):
         run_sweep("scripted", axes, 3, 0, tmp_path, resume=True, **kwargs)
 
 
