@@ -120,9 +120,11 @@ def connect(address: str | None, num_cpus: int | None = None) -> Iterator[Any]:
     already = ray.is_initialized()
     if not already:
         check_address(address)
-        # Workers get the driver's rendering backend, which must precede their first mujoco import.
-        runtime_env = {"env_vars": {"MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}}
         local = address == "local"  # "local", not None: None would join a `ray start` cluster
+        # A cluster's workers get the driver's rendering backend (it must precede their first
+        # mujoco import); a local instance's inherit the driver's environment, and a runtime_env
+        # would only make Ray start fresh workers for it (seconds per run).
+        runtime_env = None if local else {"env_vars": {"MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}}
         try:
             ray.init(
                 address=address,
