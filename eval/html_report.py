@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from eval.output import RESULTS_HTML, atomic_write_text
+from eval.report import ESTIMATION_ROWS
 
 __all__ = ["EPISODE_COLUMNS", "MAX_EMBEDDED_VIDEO_BYTES", "results_html", "write_results_html"]
 
@@ -323,12 +324,7 @@ def _outcomes(results: Mapping[str, Any]) -> str:
 def _estimation(results: Mapping[str, Any]) -> str:
     """Estimation errors (mean, median, max, n) and the peak tool force (median, max, n)."""
     rows = []
-    for key, label in (
-        ("door_yaw_error_deg", "door yaw error (deg)"),
-        ("door_normal_error_deg", "door normal error (deg)"),
-        ("handle_error_mm", "handle origin error (mm)"),
-        ("peak_tool_force_n", "peak tool force (N)"),
-    ):
+    for key, label in ESTIMATION_ROWS:
         if isinstance(results.get(key), Mapping):
             rows.append([label, *(_fmt(_stat(results, key, f)) for f in ("mean", "median", "max", "n"))])
     if not rows:

@@ -28,6 +28,24 @@ _PAPER_ROWS: tuple[tuple[str, str, str], ...] = (
 )
 
 
+#: The estimation-and-force rows of a results table: (results.json key, label).
+ESTIMATION_ROWS = (
+    ("door_yaw_error_deg", "door yaw error (deg)"),
+    ("door_normal_error_deg", "door normal error (deg)"),
+    ("handle_error_mm", "handle origin error (mm)"),
+    ("peak_tool_force_n", "peak tool force (N)"),
+)
+
+
+def fmt_short(value: Any) -> str:
+    """A table cell: floats to 3 significant digits, ``-`` for ``None``, anything else as ``str``."""
+    if value is None:
+        return "-"
+    if isinstance(value, float):
+        return f"{value:.3g}"
+    return str(value)
+
+
 def fmt(value: Any, digits: int = 2) -> str:
     """A number with ``digits`` decimals, ``-`` for ``None``; anything else as ``str``."""
     if value is None:
@@ -172,12 +190,7 @@ def results_markdown(results: Mapping[str, Any]) -> str:
 
     lines += ["## Estimation accuracy and forces", ""]
     est_rows = []
-    for key, label in (
-        ("door_yaw_error_deg", "door yaw error (deg)"),
-        ("door_normal_error_deg", "door normal error (deg)"),
-        ("handle_error_mm", "handle origin error (mm)"),
-        ("peak_tool_force_n", "peak tool force (N)"),
-    ):
+    for key, label in ESTIMATION_ROWS:
         s = results.get(key) or {}
         est_rows.append([label, fmt(s.get("mean")), fmt(s.get("median")), fmt(s.get("max")), s.get("n", 0)])
     lines += _table(["quantity", "mean", "median", "max", "n"], est_rows)

@@ -54,6 +54,7 @@ from eval.harness import _check_backend, run_jobs, start_or_check_settings
 from eval.loading import resolve_env, resolve_policy
 from eval.output import atomic_path, atomic_write_json, atomic_write_text, to_jsonable
 from eval.records import without_trace
+from eval.report import fmt_short
 from eval.stats import wilson_interval
 from hexdoor_env.scenario import SUITES, Scenario
 
@@ -377,14 +378,6 @@ def _write_sweep_page(
     return write_results_html(out, page)
 
 
-def _cellf(value: Any) -> str:
-    if value is None:
-        return "-"
-    if isinstance(value, float):
-        return f"{value:.3g}"
-    return str(value)
-
-
 def sweep_markdown(axes: Sequence[SweepAxis], rows: Sequence[Mapping[str, Any]]) -> str:
     """The cells as a Markdown table."""
     names = [axis.field for axis in axes]
@@ -408,7 +401,7 @@ def sweep_markdown(axes: Sequence[SweepAxis], rows: Sequence[Mapping[str, Any]])
             )
         )
         outcomes = ", ".join(f"{k} {v}" for k, v in sorted(row["outcomes"].items()))
-        cells = [_cellf(row[n]) for n in names]
+        cells = [fmt_short(row[n]) for n in names]
         t, f = row["success_sim_time_median_s"], row["peak_tool_force_max_n"]
         lines.append(
             "| "

@@ -50,6 +50,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from eval.report import fmt_short
 from train.trainer import ALGOS, HYPERPARAMS_DIR, load_hyperparams, parse_assignments
 
 __all__ = [
@@ -557,14 +558,6 @@ def _rank_key(record: Mapping[str, Any]) -> tuple[float, float, float, int]:
     )
 
 
-def _cell(value: Any) -> str:
-    if value is None:
-        return "-"
-    if isinstance(value, float):
-        return f"{value:.3g}"
-    return str(value)
-
-
 def _markdown(job: TuneJob, trials: Sequence[Mapping[str, Any]], best: Mapping[str, Any] | None) -> str:
     """tune_results.md: the trials best first."""
     names = list(job.space)
@@ -583,7 +576,7 @@ def _markdown(job: TuneJob, trials: Sequence[Mapping[str, Any]], best: Mapping[s
     for rank, t in enumerate(trials, 1):
         cells = [rank, t["trial"], t["status"], t["success_rate"], t["best_success_rate"], t["ep_rew_mean"]]
         cells += [t["env_steps"], t["wall_s"], t["seed"], *(t["hyperparams"].get(n) for n in names)]
-        lines.append("| " + " | ".join(_cell(c) for c in cells) + " |")
+        lines.append("| " + " | ".join(fmt_short(c) for c in cells) + " |")
     lines.append("")
     if best is not None:
         lines += [f"Best: trial {best['trial']}, copied to `best/`. Rerun it alone:", ""]
@@ -656,7 +649,7 @@ def run_tune(job: TuneJob) -> Path:
     if best is None:
         print("best            - (no trial completed)")
     else:
-        rate = _cell(best["success_rate"])
+        rate = fmt_short(best["success_rate"])
         print(f"best            trial {best['trial']}: success rate {rate}, copied to {tune_dir / 'best'}")
         print(f"rerun it with   {best['command']}")
     return tune_dir
