@@ -4,7 +4,7 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 MUJOCO_GL = osmesa
 
-.PHONY: setup demo test test-slow lint bench
+.PHONY: setup demo test test-quick test-slow lint bench
 
 setup:
 	bash scripts/setup_env.sh
@@ -15,6 +15,9 @@ demo: setup
 		--workers 2 --out out/demo/expert --video
 
 test: setup
+	MUJOCO_GL=$(MUJOCO_GL) $(PY) -m pytest -n 2 -q -m 'not slow'
+
+test-quick: setup
 	MUJOCO_GL=$(MUJOCO_GL) $(PY) -m pytest -n 2 -q
 
 test-slow: setup

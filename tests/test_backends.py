@@ -20,6 +20,8 @@ from eval.sweep import SWEEP_EPISODES_JSONL, parse_grid, parse_random, run_sweep
 
 
 STEPS = 150
+# The Ray runs start worker processes that import everything: integration tests (`make test`).
+BACKENDS = ["local", pytest.param("ray", marks=pytest.mark.integration)]
 
 
 def _strip(record: dict[str, Any]) -> dict[str, Any]:
@@ -34,6 +36,12 @@ def local_ray() -> Any:
     ray.shutdown()
 
 
+def _ray_if(backend: str, request: pytest.FixtureRequest) -> None:
+    """Start the module's local Ray instance for a Ray run only."""
+    if backend == "ray":
+        request.getfixturevalue("local_ray")
+
+
 @pytest.fixture(scope="module")
 def local_records(tmp_path_factory: pytest.TempPathFactory) -> list[dict[str, Any]]:
     out = tmp_path_factory.mktemp("local")
@@ -41,6 +49,7 @@ def local_records(tmp_path_factory: pytest.TempPathFactory) -> list[dict[str, An
     return list(results["records"])
 
 
+@pytest.mark.integration
 def test_ray_backend_gives_the_local_records(
     local_ray: Any, local_records: list[dict[str, Any]], tmp_path: Path
 ) -> None:
@@ -54,10 +63,11 @@ def test_ray_backend_gives_the_local_records(
     assert sorted(json.loads(line)["seed"] for line in lines) == [0, 1, 2, 3]
 
 
-@pytest.mark.parametrize("backend", ["local", "ray"])
+@pytest.mark.parametrize("backend", BACKENDS)
 def test_a_killed_worker_is_retried_and_no_episode_is_lost(
-    backend: str, local_ray: Any, local_records: list[dict[str, Any]], tmp_path: Path
+    backend: str, request: pytest.FixtureRequest, local_records: list[dict[str, Any]], tmp_path: Path
 ) -> None:
+    _ray_if(backend, request)
     marker = tmp_path / "died"
     results = evaluate(
         "tests.dying_policy:DieOncePolicy",
@@ -77,10 +87,11 @@ def test_a_killed_worker_is_retried_and_no_episode_is_lost(
     assert [_strip(r) for r in results["records"]] == [_strip(r) for r in local_records[:2]]
 
 
-@pytest.mark.parametrize("backend", ["local", "ray"])
+@pytest.mark.parametrize("backend", BACKENDS)
 def test_an_episode_whose_worker_dies_on_every_try_is_recorded_as_a_crash(
-    backend: str, local_ray: Any, tmp_path: Path
+    backend: str, request: pytest.FixtureRequest, tmp_path: Path
 ) -> None:
+    _ray_if(backend, request)
     results = evaluate(
         "tests.dying_policy:AlwaysDiePolicy",
         "paper",
@@ -212,6 +223,7 @@ def test_a_two_by_two_sweep_writes_its_table_and_maps_and_resumes(tmp_path: Path
         run_sweep("scripted", axes, 3, 0, tmp_path, resume=True, **kwargs)
 
 
+@pytest.mark.integration
 def test_a_sweep_on_ray_gives_the_local_records(local_ray: Any, tmp_path: Path) -> None:
     axes = [parse_grid("door_yaw_deg=-10,10")]
     local = run_sweep(

@@ -37,6 +37,7 @@ def test_replay_check_catches_a_different_trajectory() -> None:
         case.env.close()
 
 
+@pytest.mark.integration
 def test_bench_env_reports_the_paired_ratios(tmp_path: Path) -> None:
     out = tmp_path / "bench_env.json"
     result = bench_env.main(

@@ -76,6 +76,7 @@ def test_dataset_is_the_direct_rollout_bit_for_bit(tmp_path, monkeypatch, rollou
         record_tiny(None)
 
 
+@pytest.mark.integration
 def test_workers_keep_seed_order_through_the_cli(tmp_path, rollouts):
     import minari
 

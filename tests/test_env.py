@@ -304,6 +304,7 @@ def test_env_pickles_and_renders_rgb() -> None:
     clone.close()
 
 
+@pytest.mark.integration
 def test_ppo_trains_across_episodes_in_a_subprocess(tmp_path) -> None:  # type: ignore[no-untyped-def]
     # Two rollouts of 256 steps and two updates, across two episode truncations (200 steps each):
     # the whole SB3 loop on HexDoor-v0 in a fresh process (was 2000 steps, four rollouts of 512;

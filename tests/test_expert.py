@@ -50,6 +50,7 @@ def _errors(result: dict) -> tuple[float, float]:
     return yaw, handle
 
 
+@pytest.mark.integration
 def test_expert_locates_the_door_plane_within_a_degree() -> None:
     for yaw in (-30.0, 40.0):
         result = run_expert({**NOISELESS, "door_yaw_deg": yaw}, stop_after_phase="locate_door")
@@ -124,6 +125,7 @@ def test_expert_sees_only_sensor_data_until_it_touches() -> None:
     assert len(actions[0]) != len(actions[1])  # ...and then they do: the doors are elsewhere
 
 
+@pytest.mark.integration
 def test_expert_opens_the_paper_door_and_walks_through_from_a_straight_start() -> None:
     result = run_expert({**NOISELESS, "door_yaw_deg": 0.0, "handle_side": "right"})
     info = result["info"]
@@ -138,6 +140,7 @@ def test_expert_opens_the_paper_door_and_walks_through_from_a_straight_start() -
     assert result["expert"].estimates["search_cycles"] == 2
 
 
+@pytest.mark.integration
 def test_handle_depth_ignores_a_door_touch_beside_the_neck() -> None:
     # Paper seed 1006's door: the last search cycle touches the door right beside the neck, on the
     # handle's rose (8 mm proud of the face); the face depth must come from the previous touch.
@@ -157,6 +160,7 @@ def test_handle_depth_ignores_a_door_touch_beside_the_neck() -> None:
     assert abs(error @ truth["door_normal_start"]) < 5.0  # the rose's 8 mm would exceed it
 
 
+@pytest.mark.integration
 def test_expert_stops_safely_at_a_locked_door() -> None:
     result = run_expert({**NOISELESS, "locked": True, "handle_side": "right"})
     info = result["info"]
@@ -344,6 +348,7 @@ LOW_HANDLE_MISTAKEN = {
 BELIEVES_TILTED_DOORS = ExpertParams(max_door_pitch_deg=90.0)
 
 
+@pytest.mark.integration
 def test_a_door_plane_tilted_by_a_touch_on_a_low_lever_is_taken_as_plumb_and_the_door_opens() -> None:
     result = run_expert(LOW_HANDLE_MISTAKEN)
     info, expert = result["info"], result["expert"]
@@ -397,6 +402,7 @@ def test_a_turn_that_felt_no_lever_spring_stops_before_any_push() -> None:
     assert info["peak_tool_force"] < 250.0
 
 
+@pytest.mark.integration
 def test_a_handle_near_the_lowest_accepted_height_is_found_and_opened() -> None:
     # From the home height the drop onto this lever is 8.6 cm (with the old 7 cm: handle_not_found).
     result = run_expert({**NOISELESS, "handle_height": 0.945, "door_yaw_deg": 0.0, "handle_side": "right"})
@@ -461,6 +467,7 @@ def test_the_turn_and_push_checks_are_range_checked() -> None:
             ExpertParams(**{field: value})
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize(
     ("scenario", "passes"),
     [
@@ -525,6 +532,7 @@ def test_a_rod_caught_behind_a_high_lever_stops_safely_below_the_force_limit() -
     assert info["peak_tool_force"] < 250.0
 
 
+@pytest.mark.integration
 def test_a_door_too_heavy_to_push_through_stops_in_the_walk_through_below_the_force_limit() -> None:
     # The paper's door with a closer that needs 115 N at the free edge to let the robot pass
     # (Scenario.opening_force): more than the robot has (ROBOT_PUSH_FORCE).  The latch opens
@@ -547,6 +555,7 @@ def test_a_door_too_heavy_to_push_through_stops_in_the_walk_through_below_the_fo
     assert info["peak_tool_force"] < 150.0
 
 
+@pytest.mark.integration
 def test_a_jammed_handle_ends_door_blocked_before_any_push() -> None:
     # The handle turns 0.03 rad of free play and meets its stop: the end-stop force comes after
     # ~0.18 rad of the estimated arc, short of turn_min_angle, and the expert stops there.

@@ -286,6 +286,7 @@ def test_start_stages_put_the_tool_one_decision_farther_from_the_pose_each() -> 
     env.close()
 
 
+@pytest.mark.integration
 def test_the_stages_can_place_the_handle_as_far_as_the_task_does() -> None:
     # A far handle on the other side from the in-gap tool: a wrong-way sweep, two sweeps back
     # past the start and a drop take the pose inside the training horizon (90 s).
@@ -311,6 +312,7 @@ def test_the_stages_can_place_the_handle_as_far_as_the_task_does() -> None:
             gym.make(GUARDED_LOCATE_HANDLE_ID, stage_handle_distance=bad)
 
 
+@pytest.mark.integration
 def test_spiral_starts_sweep_both_ways_short_of_the_handle() -> None:
     # Two sweeps (d one way, 2d back) that stop short of a far handle: the handle lies beyond d
     # on its side, the first way drawn toward or away from it; then sweeps find it.
@@ -379,6 +381,7 @@ def test_curriculum_settings_are_checked() -> None:
         parse_curriculum({"staged": 2})
 
 
+@pytest.mark.integration
 def test_training_with_the_staged_curriculum_sets_the_start_stages(tmp_path) -> None:  # type: ignore[no-untyped-def]
     import csv
 

@@ -46,6 +46,7 @@ def test_the_hand_over_needs_a_drop_after_a_neck_after_a_door_touch() -> None:
     assert found is not None and found[0] == 1.0 and found[1][0] == 4.0 and found[2][0] == 5.0
 
 
+@pytest.mark.integration
 def test_the_scripted_searcher_in_the_full_task_opens_the_door() -> None:
     rec = run_episode(
         "policies.guarded_hybrid:GuardedHybridPolicy", "paper", 7001, policy_kwargs={"model": "scripted"}
@@ -59,6 +60,7 @@ def test_the_scripted_searcher_in_the_full_task_opens_the_door() -> None:
     assert phases.index("locate_handle") < phases.index("open_door") < phases.index("walk_through")
 
 
+@pytest.mark.integration
 def test_a_drop_beside_the_neck_is_taken_again_where_the_expert_turns_from() -> None:
     """The PPO searcher drops right beside the neck (0-1 mm from F along the lever); without the
     re-drop the expert's turn met its end stop at 15 deg with the handle at rest (door_blocked)."""
@@ -107,6 +109,7 @@ def test_policy_kwargs_reach_a_module_policy_and_no_other(
     assert not out.exists()  # refused before any episode
 
 
+@pytest.mark.integration
 def test_a_door_search_without_its_own_estimate_is_scored_by_the_envs_plane() -> None:
     """The harness records the plane through the policy's touches (HexDoorLocateDoor's estimate)."""
     rec = run_episode(

@@ -109,6 +109,7 @@ def test_bad_specs_and_envs_without_a_mirror_are_refused() -> None:
         gym.make(GUARDED_LOCATE_HANDLE_ID).unwrapped.mirror_spec()
 
 
+@pytest.mark.integration
 def test_training_with_the_mirror_policy_saves_a_model_that_loads(tmp_path) -> None:  # type: ignore[no-untyped-def]
     import pickle
 

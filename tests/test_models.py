@@ -20,6 +20,7 @@ def test_a_kept_model_has_its_files(model: Path) -> None:
     assert str(config["env_id"]).startswith("HexDoor")
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize("model", MODELS, ids=[p.name for p in MODELS])
 def test_a_kept_model_runs_an_episode(model: Path) -> None:
     env_id, env_kwargs = resolve_env(str(model))

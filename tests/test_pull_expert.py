@@ -9,6 +9,7 @@ its arc about the estimated hinge axis, and the leaf opens toward the robot.
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from tests.test_expert import NOISELESS, run_expert
 
@@ -19,6 +20,7 @@ def _phases(expert: object) -> list[str]:
     return [phase for _, phase in expert.phase_log]  # type: ignore[attr-defined]
 
 
+@pytest.mark.integration
 def test_the_expert_tells_a_pull_door_by_the_stalled_push_and_pulls_it_open() -> None:
     push = run_expert({**DOOR, "opening": "push"}, stop_after_phase="open_door")
     pull = run_expert({**DOOR, "opening": "pull"})
@@ -40,6 +42,7 @@ def test_the_expert_tells_a_pull_door_by_the_stalled_push_and_pulls_it_open() ->
     assert info["peak_tool_force"] < 250.0 and info["peak_leaf_body_force"] < 250.0
 
 
+@pytest.mark.integration
 def test_a_locked_door_gives_neither_way_and_ends_door_blocked_below_the_force_limit() -> None:
     result = run_expert({**DOOR, "opening": "pull", "locked": True})
     expert, info = result["expert"], result["info"]

@@ -207,6 +207,7 @@ def test_the_harness_runs_a_7d_expert_with_one_stop_step() -> None:
     assert {k: recs[0][k] for k in keep} == {k: recs[1][k] for k in keep}
 
 
+@pytest.mark.integration
 def test_evaluate_policy_stops_the_expert_at_a_locked_door() -> None:
     """A plain SB3 evaluation loop, no declare_blocked(): 2623 steps (52.4 s simulated), ~7 s wall."""
     from stable_baselines3.common.evaluation import evaluate_policy

@@ -130,6 +130,7 @@ TINY_PPO = "'--hyperparams', 'n_steps=64', 'batch_size=32', 'n_epochs=1'"
 SHORT = "'--eval-freq', '128', '--eval-episodes', '1', '--max-episode-steps', '40', '--no-progress'"
 
 
+@pytest.mark.integration
 def test_ppo_trains_saves_resumes_and_loads_through_the_harness(tmp_path: Path) -> None:
     out = _run(
         f"""
@@ -174,6 +175,7 @@ def test_ppo_trains_saves_resumes_and_loads_through_the_harness(tmp_path: Path) 
     assert "env steps/s" in out
 
 
+@pytest.mark.integration
 def test_sac_trains_and_loads_through_the_harness(tmp_path: Path) -> None:
     out = _run(
         f"""
@@ -202,6 +204,7 @@ def test_sac_trains_and_loads_through_the_harness(tmp_path: Path) -> None:
     assert "ok" in out
 
 
+@pytest.mark.integration
 def test_residual_ppo_trains_with_two_workers_and_runs_as_a_policy(tmp_path: Path) -> None:
     out = _run(
         f"""
@@ -227,6 +230,7 @@ def test_residual_ppo_trains_with_two_workers_and_runs_as_a_policy(tmp_path: Pat
     assert "ok" in out
 
 
+@pytest.mark.integration
 def test_the_same_seed_trains_the_same_weights(tmp_path: Path) -> None:
     """A training run is a function of its seed: the same weights bit for bit, another seed others."""
     import torch

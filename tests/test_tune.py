@@ -167,6 +167,7 @@ def test_trial_records_say_how_each_trial_ended(tmp_path: Path) -> None:
 # ---------------------------------------------------------------------------
 # On a local Ray
 # ---------------------------------------------------------------------------
+@pytest.mark.integration
 def test_a_two_trial_tune_saves_the_best_run_and_the_results(local_ray: Any, tmp_path: Path) -> None:
     import gymnasium as gym
 
@@ -203,6 +204,7 @@ def test_a_two_trial_tune_saves_the_best_run_and_the_results(local_ray: Any, tmp
     assert "| rank | trial | status |" in table and "Rerun it alone" in table
 
 
+@pytest.mark.integration
 def test_two_seeds_on_ray_write_two_run_folders_and_the_aggregate(local_ray: Any, tmp_path: Path) -> None:
     from train.cli import main as train_main
 
@@ -224,6 +226,7 @@ def test_two_seeds_on_ray_write_two_run_folders_and_the_aggregate(local_ray: Any
     assert all(s["status"] == "completed" and s["episodes"] == 4 for s in summary["seeds"])
 
 
+@pytest.mark.integration
 def test_a_trials_rerun_command_reproduces_its_weights(local_ray: Any, tmp_path: Path) -> None:
     """A one-trial tune, then its recorded command rerun alone: the same weights bit for bit."""
     import torch
