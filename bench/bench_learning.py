@@ -24,14 +24,13 @@ from __future__ import annotations
 
 import argparse
 import csv
-import os
 import tempfile
 import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+import hexdoor_env  # noqa: F401  (first: it sets MUJOCO_GL, headless, before mujoco is imported)
 
 import gymnasium as gym
 import numpy as np
@@ -47,7 +46,6 @@ _TASK = {"HexDoorLocateHandleGuarded-v0": "locate_handle", "HexDoorLocateDoorGua
 
 def bench_decision_envs(episodes: int, first_seed: int = 7000) -> dict[str, Any]:
     """Section 1: the scripted search on each decision-level env, the expert on its 50 Hz env."""
-    import hexdoor_env  # noqa: F401  (registers the ids)
     from policies.expert import ExpertPolicy
     from policies.expert_warm_start import warm_start
     from policies.guarded_search import GuardedSearchPolicy

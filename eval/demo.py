@@ -15,15 +15,15 @@ c. renders the robot in front of the door headless to ``DIR/robot_and_door.png``
 d. writes every number to ``DIR/demo.json``.
 
 All poses are in the paper's frames (GCS/RCS, :mod:`hexdoor_env.frames`).  Rendering needs an
-OpenGL backend without a display: ``MUJOCO_GL`` is set to ``egl`` here unless already set, which
-only takes effect if nothing imported :mod:`mujoco` before this module.
+OpenGL backend without a display: importing :mod:`hexdoor_env` (first, here) sets ``MUJOCO_GL`` to
+``egl`` unless already set, which only takes effect if nothing imported :mod:`mujoco` before.
 """
 
 from __future__ import annotations
 
 import os
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # must precede the first import of mujoco
+import hexdoor_env  # noqa: F401  (first: it sets MUJOCO_GL, headless, before mujoco is imported)
 
 import argparse
 import json

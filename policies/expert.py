@@ -341,11 +341,11 @@ class ExpertPolicy:
         The body is held on the line through the start point (a P loop on the
         perpendicular error).  The first ``fast_for`` metres, where no contact is
         expected, go at ``travel_speed``.  Returns the body position at the touch, or None.
-        A pulse is believed at once when all six feet have stood for at least four
-        steps or when it is 2.5 times the threshold.  A weaker pulse that lasts two
-        steps while a tripod swings (or has just landed) is confirmed first: the body
-        holds until the feet have stood four steps (at most ``confirm_steps``), and the
-        move goes on if the pulse has gone.
+        A pulse is believed at once when all six feet have stood for ``settled_steps``
+        steps or when it crosses the threshold scaled by ``strong_pulse_scale``.  A weaker
+        pulse that lasts ``weak_pulse_steps`` steps while a tripod swings (or has just
+        landed) is confirmed first: the body holds until the feet have stood (at most
+        ``confirm_steps``), and the move goes on if the pulse has gone.
         """
         p = self.params
         speed = speed or p.touch_speed
@@ -354,7 +354,7 @@ class ExpertPolicy:
         pulses = 0
         while True:
             # A pulse counts at once when all feet have stood for a while; otherwise it must last
-            # two steps or be strong: a tripod landing jolts the tool by up to ~7 N for a step or two.
+            # weak_pulse_steps or be strong: a tripod landing jolts the tool for a step or two.
             # Reacting at the first step matters: a latched door gives ~1 mm (the bolt's play) and
             # then stops hard, so a late reaction meets the latch at full approach speed.
             self._check_guard()
@@ -363,7 +363,7 @@ class ExpertPolicy:
             if (stable and pulses >= 1) or touched(self.wrench * p.strong_pulse_scale):
                 return self.position
             if pulses >= p.weak_pulse_steps:
-                # Two steps of a weak pulse with a tripod in the air or just down: a real contact,
+                # A lasting weak pulse with a tripod in the air or just down: a real contact,
                 # or the jolt of a swing (seen: 4-5 N on X_R for two steps, a false lever neck).
                 # Hold the body until the feet have stood for a while, and believe only a pulse
                 # that is still there; a real contact stays pressed while the body holds.

@@ -2,10 +2,7 @@
 
 from __future__ import annotations
 
-import os
-
-# Headless rendering: the GL backend is fixed when mujoco is first imported in this process.
-os.environ.setdefault("MUJOCO_GL", "egl")
+import hexdoor_env  # noqa: F401  (first: it sets MUJOCO_GL, headless, before mujoco is imported)
 
 import json
 from pathlib import Path
