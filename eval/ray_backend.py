@@ -168,6 +168,10 @@ def map_jobs_ray(
 ) -> None:
     """Run each job as a Ray task of one CPU and pass its record to ``collect`` as it finishes.
 
+    As many tasks are in flight as the cluster has CPUs, submitted in the jobs' order as others
+    finish (as the local pool does), so that the episodes run in seed order and the last ones
+    to start are the last in the list, not whichever Ray's queue held back.
+
     Args:
         jobs: keyword arguments of :func:`eval.episode.run_episode`, one dict per episode.
         collect: called with each record, in the order the episodes finish.
@@ -176,13 +180,47 @@ def map_jobs_ray(
     """
     with connect(address, num_cpus) as ray:
         task = ray.remote(num_cpus=1, max_retries=MAX_RETRIES, retry_exceptions=False)(_episode_task)
-        pending = {task.remote(job): job for job in jobs}
-        while pending:
-            done, _ = ray.wait(list(pending), num_returns=1)
-            for ref in done:
-                job = pending.pop(ref)
-                try:
-                    record = ray.get(ref)
-                except ray.exceptions.RayError as exc:  # the worker died twice (or its node did)
-                    record = _lost_record(job, exc)
-                collect(record)
+        window = max(1, int(ray.cluster_resources().get("CPU", 1)))
+
+        def finished(ref: Any) -> dict[str, Any] | BaseException:
+            try:
+                return ray.get(ref)
+            except ray.exceptions.RayError as exc:  # the worker died twice (or its node did)
+                return exc
+
+        def wait(refs: list[Any]) -> list[Any]:
+            return ray.wait(refs, num_returns=1)[0]
+
+        run_windowed(jobs, task.remote, wait, finished, window, collect)
+
+
+def run_windowed(
+    jobs: list[dict[str, Any]],
+    submit: Callable[[dict[str, Any]], Any],
+    wait: Callable[[list[Any]], list[Any]],
+    finished: Callable[[Any], dict[str, Any] | BaseException],
+    window: int,
+    collect: Callable[[dict[str, Any]], None],
+) -> None:
+    """Keep ``window`` jobs in flight, submitted in order, and collect each record as it comes.
+
+    ``submit(job)`` gives a handle, ``wait(handles)`` the finished ones, ``finished(handle)`` the
+    record or the error that lost the episode (collected as a crash record).
+    """
+    queue = iter(jobs)
+    pending: dict[Any, dict[str, Any]] = {}
+
+    def top_up() -> None:
+        while len(pending) < window:
+            job = next(queue, None)
+            if job is None:
+                return
+            pending[submit(job)] = job
+
+    top_up()
+    while pending:
+        for ref in wait(list(pending)):
+            job = pending.pop(ref)
+            result = finished(ref)
+            collect(_lost_record(job, result) if isinstance(result, BaseException) else result)
+        top_up()

@@ -262,3 +262,35 @@ def test_the_cli_refuses_bad_sweeps_and_addresses_before_any_episode(
     assert main([*ev, "--resume"]) == 2
     assert "eval_settings.json" in capsys.readouterr().err
     assert not any((tmp_path / "s").glob("*.jsonl")) and not any((tmp_path / "e").glob("*.jsonl"))
+
+
+def test_the_ray_backend_keeps_one_task_per_cpu_in_flight_in_the_jobs_order() -> None:
+    from eval.ray_backend import run_windowed
+
+    jobs = [{"seed": s, "suite": "paper", "policy_spec": "scripted"} for s in range(7)]
+    in_flight: list[int] = []
+    submitted: list[int] = []
+    peak = 0
+
+    def submit(job: dict[str, Any]) -> int:
+        nonlocal peak
+        submitted.append(job["seed"])
+        in_flight.append(job["seed"])
+        peak = max(peak, len(in_flight))
+        return int(job["seed"])
+
+    def wait(handles: list[int]) -> list[int]:
+        assert sorted(handles) == sorted(in_flight)
+        done = max(handles) if len(handles) % 2 else min(handles)  # finish out of order
+        in_flight.remove(done)
+        return [done]
+
+    def finished(handle: int) -> dict[str, Any] | BaseException:
+        return RuntimeError("the worker died") if handle == 4 else {"seed": handle, "outcome": "success"}
+
+    records: list[dict[str, Any]] = []
+    run_windowed(jobs, submit, wait, finished, 3, records.append)
+    assert submitted == list(range(7)) and peak == 3  # in order, never more than the window
+    assert sorted(r["seed"] for r in records) == list(range(7))
+    (lost,) = [r for r in records if r["seed"] == 4]
+    assert lost["outcome"] == "crash" and "the worker died" in lost["error"]
