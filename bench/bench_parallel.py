@@ -54,8 +54,8 @@ PHYSICS_SECONDS = 4.0  # wall seconds of mj_step passes per measurement (the exp
 REPEATS = 3
 GOAL_WALL_S = 600.0  # the 100-episode paper run's goal on 2 cores
 WORKERS = 2
-# Simulated seconds of the 100-episode paper run in docs/results.md (seeds 1000-1099, commit
-# fd4b9f0's expert), used when no results.json is given.
+# Simulated seconds of a 100-episode paper run, used when no results.json is given (which run:
+# docs/cluster.md#on-this-machine).
 DEFAULT_SIM_SECONDS = 9465.0
 
 State = tuple[NDArray[np.float64], NDArray[np.float64]]

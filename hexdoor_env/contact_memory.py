@@ -61,10 +61,8 @@ FloatArray = NDArray[np.float64]
 #: Floats per contact slot: tip at the event relative to the current tip (3, m), the peak
 #: force's direction (3, RCS), its size / threshold, and 1 (0 in an empty slot).
 CONTACT_SLOT = 8
-#: N, the least event threshold.  The expert's touches and the neck's push peak at 15-48 N in the
-#: 50 Hz stream, while the gait's swings and a move's start give single-step spikes of 3.6-7.5 N
-#: (measured over the expert's handle searches on three seeds); the expert's own 3.5 N threshold
-#: needs its feet-settled and two-step rules to ignore those, a memory of the stream does not.
+#: N, the least event threshold: between the gait's single-step spikes and the peaks of real contacts, so
+#: the memory needs no settling rules (measurements: docs/learning.md#tools, *A search memory at 50 Hz*).
 EVENT_FORCE = 10.0
 
 

@@ -71,9 +71,8 @@ _GRAVITY_WORLD_Z = -9.81  # m/s^2, the world's gravity is (0, 0, -9.81)
 _Force = tuple[float, float, float]  # a force 3-vector as Python floats
 _SETTLE_TICKS = 300  # 0.3 s of standing before the episode starts
 _FALL_TILT = math.radians(30.0)  # rad, a body tilted further has fallen
-#: N, tool force above which no tripod lifts (``gait_contact_force``).  The stiffest closer of
-#: the ``wide`` suite (40 N m/rad) needs 50-65 N at the tool to hold its leaf open; at 50 N its
-#: walk-through could not step (wide seed 3027).  Locked-door pushes peak at ~175 N either way.
+#: N, tool force above which no tripod lifts (``gait_contact_force``): above what the tool needs to hold a
+#: stiff closer's leaf open while the legs step (measurements: docs/expert_parameters.md#env-constants).
 DEFAULT_GAIT_CONTACT_FORCE = 65.0
 #: N, the default ``leaf_force_limit``: a pull door's leaf pressing on one of the robot's geoms that
 #: the F/T sensor does not carry (deck, cabinet, skirt, a leg's struts or U joints) with more than

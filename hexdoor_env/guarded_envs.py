@@ -82,10 +82,8 @@ DIRECTIONS = np.array(
 #: m, the discrete action's distances: a ladder from the gap back-off (1-2 cm) to a sweep across
 #: a wide door (1.6 m), each about twice the one before.
 DISTANCES = (0.01, 0.02, 0.05, 0.1, 0.2, 0.4, 0.8, 1.6)
-#: m/s, the discrete action's speeds: the expert's ``touch_speed`` for the moves that press into
-#: what they meet (forward onto the door, down onto the lever: 30-40 N at the pulse, against
-#: 70-126 N at 0.08 m/s) and its ``search_speed`` for the others (sweeps along the door, moves
-#: away from it).
+#: m/s, the discrete action's speeds: the expert's ``touch_speed`` for the moves that press into what they
+#: meet (forward, down: docs/learning.md#the-envs), its ``search_speed`` for the others (sweeps, moves away).
 SPEEDS = (0.03, 0.08)
 #: Directions of the discrete action that move at the touch speed (the others at the search speed).
 TOUCH_DIRECTIONS = ("down", "forward")

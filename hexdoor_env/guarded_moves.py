@@ -66,9 +66,7 @@ RELEASE_MAX = 0.01  # m, farthest back-off of the release
 RELEASE_STEPS = 75  # most steps (1.5 s) of the release
 MOVE_TIME_MARGIN = 5.0  # s, a move ends stalled after distance / speed + this
 #: N, a contact force above which any move into it ends: the guard above counts from a move's
-#: start, so moves that each begin pressed could otherwise ratchet the force up step by step.
-#: Normal pulses stay under 40 N.  It does not bound the force a move into a rigid wedge meets
-#: within one 20 ms step (docs/learning.md, seed 7028).
+#: start, so pressed starts could ratchet the force up (measurements: docs/learning.md#the-envs).
 PRESS_LIMIT = 100.0
 
 

@@ -68,15 +68,10 @@ FloatArray = NDArray[np.float64]
 
 LOCATE_HANDLE_ID = "HexDoorLocateHandle-v0"
 LOCATE_DOOR_ID = "HexDoorLocateDoor-v0"
-#: Horizons (20 ms steps).  LocateHandle: 240 s.  The expert searches right first, in
-#: touch-and-slide cycles at 4 cm/s (~1.6 cm/s on average with the touches), out to just beyond
-#: the farthest handle (``handle_distance``), then goes back and searches left: measured 41 s
-#: for a handle 0.56 m to its right, 93 s for 1.47 m right, 149 s for 0.36 m left (after the
-#: 1.55 m right search); a handle 1.5 m to its left needs ~210 s.
+#: Horizons (20 ms steps).  LocateHandle: 240 s, room for the expert's search of the far side after the
+#: near one (measurements: docs/learning.md#the-envs).
 LOCATE_HANDLE_STEPS = 12000
-#: LocateDoor: 80 s.  The expert's three touches at 2-3 cm/s take 40-65 s (measured: third
-#: touch at 41 s for a -45 deg door, ~50 s at 20 deg, 64 s at +45 deg), so 1500 steps would
-#: cut the reference policy off.
+#: LocateDoor: 80 s, room for the expert's three slow touches (measurements: docs/learning.md#the-envs).
 LOCATE_DOOR_STEPS = 4000
 
 

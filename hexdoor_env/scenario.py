@@ -77,13 +77,8 @@ __all__ = [
 FT_BIAS_FORCE_LIMIT = 20.0  # N, largest allowed |bias| of each force axis
 FT_BIAS_TORQUE_LIMIT = 1.0  # N m, largest allowed |bias| of each torque axis
 FT_TORQUE_NOISE_RATIO = 1.0 / 30.0  # (N m) / N, torque noise std per unit of force noise std
-#: N, the most push a door may need (:meth:`Scenario.opening_force`) for this robot to open it.
-#: Measured on the `envelope` suite: the doors needing up to 69 N opened; four needing 103-114 N
-#: did not (the walk-through stalled, the legs holding 120-124 N against the leaf).  A door that
-#: needs more is out of the robot's reach, as a locked one is: a safe stop is its correct outcome.
-#: A pull door's force (a pull at the handle) is held to the same number: the legs hold the body
-#: against a pull at the tool by the same foot friction they hold it against a push with.  That is
-#: an assumption until a policy pulls doors open (``docs/pull_doors.md``).
+#: N, the most push (a pull door: pull) a door may need (:meth:`Scenario.opening_force`) for this robot
+#: to open it: beyond it the legs stall (docs/expert_parameters.md#env-constants, docs/pull_doors.md).
 ROBOT_PUSH_FORCE = 100.0
 
 #: The door's and the handle's geometry fields, numeric :class:`DoorParameters` fields all.
@@ -204,8 +199,8 @@ class Scenario:
             the leaf is held shut with ``closer_stiffness * closer_preload`` (4.2 N m by
             default, 0-18 N m at the default stiffness) and the spring torque at an opening
             angle ``q`` is ``closer_stiffness * (q + closer_preload)``.  The range is the
-            scene's (:meth:`hexdoor_env.scene.DoorParameters.ranges`); the expert opened the
-            paper door (seed 1000, ``HexDoor-v0``) at both ends of it.
+            scene's (:meth:`hexdoor_env.scene.DoorParameters.ranges`); the expert opens the
+            paper door at both ends of it (``hexdoor_env/assets/README.md``).
         opening: ``"push"`` (default) or ``"pull"``, the way the leaf opens.  A push door opens
             away from the robot (``+x``), hinged at the leaf's far face.  A pull door opens toward
             the robot (``-x``), hinged at its robot-side face: the leaf, closer, latch bolt and

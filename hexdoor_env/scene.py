@@ -44,12 +44,8 @@ from hexdoor_env.geometry import DEFAULT_GEOMETRY, NUM_LEGS, RobotGeometry
 FloatArray = NDArray[np.float64]
 
 TIMESTEP = 0.001  # s, the paper's 1 ms control period
-# Friction model of every contact.  MuJoCo's soft friction lets a contact under a steady tangential
-# load slip slowly; with pyramidal cones a 40 N sideways push at the tool made the standing robot creep
-# 2.8 mm/s and turn 0.34 deg/s, and a walk-through with a stiff closer turned it 15 deg.  Elliptic cones
-# with friction "harder" than the normal (impratio, MuJoCo's documented remedy) cut that to 0.28 mm/s
-# for at most ~5 % more time per env step.  Harder still (impratio 10-30) made the tool stick on the
-# handle and door: the handle search failed on 1-6 of 6 paper seeds.  Measurements: assets/README.md.
+# Elliptic cones with friction "harder" than the normal (IMPRATIO), MuJoCo's remedy for the slow slip of a
+# contact under a steady load (measurements: assets/README.md#known-limitations-and-measured-choices).
 FRICTION_CONE = "elliptic"
 IMPRATIO = 5.0  # friction-to-normal impedance ratio of every contact
 WALL_THICKNESS = 0.16  # m
@@ -74,16 +70,14 @@ BOLT_STROKE = 0.02  # m
 LATCH_CAM_GAIN = 0.025  # m of bolt retraction per rad of handle turn
 LATCH_CAM_SLACK = 0.0035  # m, handle free play before the cam engages the bolt
 ROBOT_START_DISTANCE = 0.30  # m, tool tip to door plane in the home keyframe
-# MjData's arena (contacts and constraint rows).  Full expert episodes use at most ~0.14 MB of
-# it (paper seeds 1000-1001, `maxuse_arena`); 4 MB leaves 28x that, where the former 20 MB made
-# every new door's MjData cost 20 MB and a reset soak's RSS climb (bench/bench_memory.py).
+# MjData's arena (contacts and constraint rows): many times what an expert episode uses, small enough
+# that each new door's MjData stays cheap (measurements: assets/README.md, *Module constants*).
 ARENA_MEMORY = "4M"
 DOOR_CLEARANCE = 0.04  # m, total lateral clearance the robot needs beyond its width and the leaf
 #: The ways a leaf can open (``DoorParameters.opening``): away from the robot, or toward it.
 OPENINGS: tuple[str, str] = ("push", "pull")
-# Pull doors only.  The leaf rests on the door stop (a strip on the latch jamb's far side), not on a
-# joint limit: the hinge range reaches this far below closed as a backstop the stop keeps it from
-# (34 mm at the free edge of the 1.13 m leaf; a 150 N push at the handle moves it < 1 mm).
+# Pull doors only.  The leaf rests on the door stop (a strip on the latch jamb's far side), not on a joint
+# limit: the hinge range reaches this far below closed as a backstop (assets/README.md#pull-door).
 PULL_HINGE_BACKSTOP = 0.03  # rad
 # Contact bit of the pull leaf's extra collisions: the leaf carries it in contype, the robot's legs,
 # skirt and sensor housing (visual in a push door) and the door stop in conaffinity.
@@ -698,7 +692,7 @@ class _SceneWriter:
         return np.asarray(qpos)
 
 
-SERVO_KP = 1.0e6  # N/m, position gain of each prismatic servo (ball-screw drives are stiff; at 2e5 the
-# splayed stance let the feet creep 5.5 mm in 5 s, at 1e6 0.55 mm)
+SERVO_KP = 1.0e6  # N/m, position gain of each prismatic servo (ball-screw drives are stiff; softer ones
+# let the splayed stance's feet creep: assets/README.md#known-limitations-and-measured-choices)
 SERVO_KV = 3.0e3  # N s/m, about 0.7 x critical for the ~5 kg (rod + reflected inertia) a servo moves
 SERVO_FORCE = 5000.0  # N, actuator force limit

@@ -698,8 +698,8 @@ class ExpertPolicy:
                 beside_neck = float((neck - e_prime) @ (side * right)) < p.rose_clearance
                 if beside_neck and previous_touch is not None:
                     # The neck was felt right beside this cycle's door touch, which may then have
-                    # met the handle's rose, standing 8 mm off the face (paper seed 1006): Eq. (17)
-                    # takes the face depth from the previous cycle's touch instead.
+                    # met the handle's rose: Eq. (17) takes the face depth from the previous cycle's
+                    # touch instead (measurements: docs/expert_parameters.md, `rose_clearance`).
                     e_prime = previous_touch
                     self.estimates["face_touch_from_previous_cycle"] = True
                 # 4c/4d: back by less than a lever length, then down onto the lever.

@@ -23,9 +23,8 @@ then, in its ``locate_handle`` phase:
   ``ExpertParams.lever_backoff`` from the neck: the rod lifts 2 cm, slides along the lever and
   drops until a pulse, and that pulse is G.  The training env's turning pose accepts the rod
   anywhere on the lever from 22 mm off the handle axis, but the expert's turn (Eq. 18) from
-  beside the neck meets its end-stop force before the lever moves (measured on
-  ``models/locate_handle_guarded_ppo_time``, seeds 8001 and 8006: drops 0-1 mm from F, the
-  "turn" stopped after 15 deg with the handle at rest, ``door_blocked``).
+  beside the neck meets its end-stop force before the lever moves (measured: ``docs/learning.md``,
+  *The full task with a learned handle search*).
 
 The searcher gets at most the registered 60 decisions and the expert's phase timeout; then the
 episode ends ``handle_not_found`` as the expert's own search would.
