@@ -15,7 +15,7 @@ that back.  This benchmark measures the slow-down on the machine it runs on, in 
    call, one process alone (pinned to one core) and two processes at once (pinned to two cores,
    started together by a barrier), over the whole run and for its first and last pass.  The two
    differ on this project's machine: two bare loops slowed each other by 1.01-1.09x over half a
-   second but by 1.17-1.36x over four (docs/results.md), so a short pass understates the slow-down;
+   second but by 1.17-1.36x over four (CHANGELOG.md), so a short pass understates the slow-down;
 2. **expert episode**: the wall time per env step of the first ``--episode-steps`` steps of the
    same expert episode (``HexDoor-v0`` with the expert in the loop, as the harness runs it), alone
    and two at once.
