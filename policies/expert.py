@@ -596,18 +596,37 @@ class ExpertPolicy:
         self._gap_end: tuple[float, FloatArray] | None = None
         self._lost_sides: set[float] = set()  # sides where a touch met nothing (no door there)
         self._side_on_pulse = False  # a sweep met something with no lever below it
+        # (side, distance along it from the pass's base) of the farthest such pulse
+        self._side_on_at: tuple[float, float] | None = None
         if (yield from self._run_pass(0, first, right, up, forward)):
             return
         # A pulse with no lever below it is what a lever above the rod's reach gives (met
-        # side-on): the raised passes next.  Without one, the handle is farther away than the
-        # first pass reached, or high and farther: the wider passes first.
+        # side-on): the raised passes next, out past that pulse and on its side first.  Without
+        # one, the handle is farther away than the first pass reached, or high and farther: the
+        # wider passes first, and the raised ones as soon as a wider pass meets such a pulse.
         self.estimates["side_on_pulse"] = self._side_on_pulse
         later = lifted + wider if self._side_on_pulse else wider + lifted
-        for k, search in enumerate(later, start=1):
+        k = 0
+        while later:
+            search = later.pop(0)
+            k += 1
             self._phase_start = self.time
-            if (yield from self._run_pass(k, search, right, up, forward)):
+            if (yield from self._run_pass(k, self._toward_side_on(search), right, up, forward)):
                 return
+            if self._side_on_pulse:
+                later = [s for s in later if s in lifted] + [s for s in later if s not in lifted]
         raise _Stop("handle_not_found")
+
+    def _toward_side_on(
+        self, search: tuple[float, float, float, tuple[float, float]]
+    ) -> tuple[float, float, float, tuple[float, float]]:
+        """A raised pass from the start, reaching past the farthest side-on pulse, on its side first."""
+        lift, start, reach, _ = search
+        if self._side_on_at is None or lift == self.params.search_lifts[0] or start > 0.0:
+            return search
+        side, distance = self._side_on_at
+        reach = min(max(reach, distance + self.params.search_step), self.params.search_range_outer)
+        return lift, start, reach, (side, -side)
 
     def _run_pass(
         self,
@@ -643,8 +662,9 @@ class ExpertPolicy:
 
         True once the handle is found (Eq. 17).  ``far``: the far pass, which goes on in the gap
         from where the pass before ended when that is its first side's start (at its own
-        height), and otherwise leaves the gap by sliding back first (``gap_exit_slide``); the
-        passes before keep the route their numbers were measured on.
+        height).  Otherwise the tool leaves the gap (:meth:`_leave_gap`) before it moves along
+        the door to this side's start: a move along the door inside the gap would meet the neck
+        of a handle that the sweeps passed in front of.
         """
         p = self.params
         for k, side in enumerate(sides):
@@ -656,14 +676,13 @@ class ExpertPolicy:
                 # straight to this pass's height (leaving the gap is what caught the rod).
                 yield from self._move_to(self.position + (base - gap_end[1]))
             else:
-                if far and gap_end is not None:
-                    exit_to = self.position - gap_end[0] * right * p.gap_exit_slide
-                    yield from self._move_to(exit_to)
+                yield from self._leave_gap(base, right, forward)
                 # To the pass's start on this side at the start of each direction.
                 yield from self._move_to(base + side * right * start)
             self._gap_end = None
             travelled = start
             previous_touch: FloatArray | None = None  # the previous cycle's door-face touch
+            front_slides = 0
             while travelled < reach:
                 self._search_cycles += 1
                 self.estimates["search_cycles"] = self._search_cycles
@@ -672,6 +691,21 @@ class ExpertPolicy:
                 hit = yield from self._guarded(
                     forward, gap + 0.05, self._pulse(2, 1.0), fast_for=max(0.0, gap - 0.02)
                 )
+                if (
+                    hit is not None
+                    and front_slides < p.lever_front_retries
+                    and self._touch_stands_off(hit, previous_touch)
+                ):
+                    # The touch met a lever's front, not the door: a sweep from here would pass in
+                    # front of the lever and miss its neck.  Back off, slide back past the lever's
+                    # tip and take the cycle again there, so that the sweep passes behind the lever.
+                    front_slides += 1
+                    self.estimates["lever_front_touches"] = self.estimates.get("lever_front_touches", 0) + 1
+                    yield from self._move_to(hit - forward * p.gap_backoff)
+                    yield from self._move_to(self.position - side * right * p.lever_front_slide)
+                    travelled -= p.lever_front_slide
+                    previous_touch = None
+                    continue
                 if hit is None:
                     # Past the end of what the tool can touch on this side (the wall's end, or an
                     # opening): this side is searched out, for the later passes too.
@@ -710,6 +744,9 @@ class ExpertPolicy:
                 lever = yield from self._guarded(-up, p.drop_max, self._pulse(1, 1.0))
                 if lever is None:
                     self._side_on_pulse = True
+                    distance = float((f_pos - base) @ (side * right))
+                    if self._side_on_at is None or distance > self._side_on_at[1]:
+                        self._side_on_at = (side, distance)
                     yield from self._move_to(g_prime)
                     travelled += float((f_pos - base) @ (side * right))
                     break  # "the handle is not in this direction"
@@ -719,6 +756,33 @@ class ExpertPolicy:
             else:  # the sweep reached ``reach`` without a neck: the tool is in the gap there
                 self._gap_end = (side, base)
         return False
+
+    def _leave_gap(self, base: FloatArray, right: FloatArray, forward: FloatArray) -> Script:
+        """Back out of the door-lever gap, straight away from the door, to ``base``'s standoff.
+
+        Where a sweep ended in the gap without a neck (``_gap_end``), the tool first slides back
+        along the door by ``gap_exit_slide``, clear of a lever whose tip may lie over it.
+        """
+        p = self.params
+        if self._gap_end is not None:
+            yield from self._move_to(self.position - self._gap_end[0] * right * p.gap_exit_slide)
+        back = float((base - self.position) @ forward)  # < 0: base stands farther off the door
+        if back < -p.position_tolerance:
+            yield from self._move_to(self.position + forward * back)
+
+    def _touch_stands_off(self, hit: FloatArray, previous_touch: FloatArray | None) -> bool:
+        """The touch at ``hit`` stopped ``lever_front_standoff`` or more short of the door.
+
+        Short of the previous cycle's door touch where there is one (the plane estimate's yaw
+        error grows with the distance along the door, the door between two touches is flat),
+        else of the estimated door plane.
+        """
+        p = self.params
+        if previous_touch is not None:
+            short = self._plane_distance(hit) - self._plane_distance(previous_touch)
+        else:
+            short = self._plane_distance(self.tool_tip()) - p.rod_radius
+        return short >= p.lever_front_standoff
 
     def _handle_found(
         self,

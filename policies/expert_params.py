@@ -86,6 +86,13 @@ class ExpertParams:
     # slides back along the door this far, clear of a lever whose tip may lie over it.
     gap_exit_slide: float = 0.16
     lever_backoff: float = 0.05  # m, FG': back from the neck contact, shorter than a lever
+    # m, a search touch that stops this far or more short of the estimated door plane met
+    # something standing off the door (a lever's front: 5-7 cm; the rose stands 8 mm proud).
+    lever_front_standoff: float = 0.035
+    # m, the tool then backs off and slides back along the door this far, past the tip of the
+    # longest lever the scenario accepts (0.15 m), and takes the cycle again from there.
+    lever_front_slide: float = 0.18
+    lever_front_retries: int = 2  # the most such slides on one side of one pass
     # m, downward search depth before "no handle here": onto the lever top of the lowest handle
     # the scenario accepts.
     drop_max: float = 0.11
@@ -174,6 +181,7 @@ class ExpertParams:
             ("weak_pulse_steps", 1),
             ("swing_slow_steps", 0),
             ("guard_steps", 1),
+            ("lever_front_retries", 0),
         ):
             value = getattr(self, name)
             require(isinstance(value, int) and value >= low, name, f"must be an integer >= {low}")
@@ -202,6 +210,16 @@ class ExpertParams:
             finite(slide) and 0.0 <= slide <= step,
             "gap_exit_slide",
             f"m must be in [0, search_step={step!r}] m",
+        )
+        standoff = self.lever_front_standoff
+        require(
+            finite(standoff) and 0.02 <= standoff <= 0.06,
+            "lever_front_standoff",
+            "m must be in [0.02, 0.06] m (between the rose's 8 mm and a lever's front)",
+        )
+        front_slide = self.lever_front_slide
+        require(
+            finite(front_slide) and 0.0 < front_slide <= 0.5, "lever_front_slide", "m must be in (0, 0.5] m"
         )
         far = self.search_range_far
         require(finite(far) and 0.0 <= far <= 2.0, "search_range_far", "m must be in [0, 2] m")

@@ -567,3 +567,99 @@ def test_a_jammed_handle_ends_door_blocked_before_any_push() -> None:
     assert "push_hold_force" not in expert.estimates  # stopped before the push
     assert abs(info["door_angle"]) < 0.01
     assert info["peak_tool_force"] < 250.0
+
+
+# Envelope doors where the search met the handle in ways the first pass does not expect (suite
+# `envelope`, seeds 15 and 12, noise-free here).  Before the expert recognised them, each ended
+# in `unexpected_contact` (160-200 N): the rod crossed the neck while it moved along the door
+# inside the door-lever gap.
+LEVER_IN_FRONT = {
+    **NOISELESS,
+    "door_width": 1.6866,
+    "handle_height": 0.9857,
+    "handle_side": "left",
+    "door_yaw_deg": 6.4438,
+    "door_distance": 0.2316,
+    "lateral_offset": 0.6563,
+    "handle_lever_length": 0.1234,
+    "handle_backset": 0.0682,
+}
+LEVER_IN_FRONT_YAWED = {
+    **NOISELESS,
+    "door_width": 1.2358,
+    "handle_height": 0.966,
+    "handle_side": "left",
+    "door_yaw_deg": -13.51,
+    "door_distance": 0.3075,
+    "lateral_offset": 0.5113,
+    "handle_lever_length": 0.1461,
+    "handle_backset": 0.0689,
+}
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize(
+    "scenario", [LEVER_IN_FRONT, LEVER_IN_FRONT_YAWED], ids=["aligned-start", "far-side"]
+)
+def test_a_search_touch_on_the_levers_front_slides_past_its_tip_and_finds_the_neck_behind_it(
+    scenario: dict,
+) -> None:
+    # A touch stopping 5-7 cm short of the door plane met the lever's front: a sweep from there
+    # would pass in front of the lever.  The tool backs off, slides past the lever's tip, touches
+    # the door there and sweeps behind the lever onto its neck.
+    result = run_expert(scenario, max_steps=15000)
+    info, expert = result["info"], result["expert"]
+    assert info["termination"] == "success", (info["termination"], expert.stop_reason)
+    assert expert.estimates["lever_front_touches"] >= 1
+    _, handle_err = _errors(result)
+    assert handle_err < 10.0
+    assert info["peak_tool_force"] < 250.0
+
+
+@pytest.mark.integration
+def test_a_high_lever_met_side_on_by_a_far_pass_is_searched_for_at_the_raised_height_out_there() -> None:
+    # Suite `envelope`, seed 2 (noise-free): the handle 1.2 m to the left and high (1.045 m).  The
+    # far pass meets its neck side-on (no lever below); the raised pass comes next and reaches
+    # past that pulse, on its side first (the raised pass alone covers 0.85 m: handle_not_found).
+    scenario = {
+        **NOISELESS,
+        "door_width": 1.2468,
+        "door_height": 1.8074,
+        "handle_height": 1.0454,
+        "handle_side": "left",
+        "door_yaw_deg": 9.009,
+        "door_distance": 0.7557,
+        "lateral_offset": -0.9363,
+        "closer_stiffness": 11.0293,
+        "closer_damping": 137.4847,
+        "floor_friction": 0.9658,
+        "hinge_friction": 3.7451,
+        "door_thickness": 0.0416,
+        "handle_backset": 0.0602,
+        "handle_lever_length": 0.1446,
+        "handle_neck_radius": 0.0115,
+        "handle_lever_radius": 0.0094,
+        "handle_rose_radius": 0.0315,
+        "closer_preload": 0.7064,
+    }
+    result = run_expert(scenario, max_steps=15000)
+    info, expert = result["info"], result["expert"]
+    assert info["termination"] == "success", (info["termination"], expert.stop_reason)
+    assert expert.estimates["search_passes"] == 3  # the first, the far one, then the raised one
+    _, handle_err = _errors(result)
+    assert handle_err < 10.0
+    assert info["peak_tool_force"] < 250.0
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [
+        ("lever_front_standoff", 0.01),
+        ("lever_front_standoff", 0.08),
+        ("lever_front_slide", 0.0),
+        ("lever_front_retries", -1),
+    ],
+)
+def test_the_lever_front_settings_are_range_checked(field: str, value: float) -> None:
+    with pytest.raises(ValueError, match=f"ExpertParams.{field}="):
+        ExpertParams(**{field: value})
