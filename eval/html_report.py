@@ -332,15 +332,16 @@ def _estimation(results: Mapping[str, Any]) -> str:
     out = "<h2>Estimation accuracy and forces</h2>" + _table(["quantity", "mean", "median", "max", "n"], rows)
     by_phase = results.get("peak_tool_force_by_phase_n")
     if isinstance(by_phase, Mapping) and by_phase:
-        phase_rows = [
-            [
-                _esc(phase),
-                *(_fmt(s.get(f) if isinstance(s, Mapping) else None) for f in ("median", "max", "n")),
-            ]
-            for phase, s in by_phase.items()
-        ]
-        out += "<h3>Peak tool force by phase (N)</h3>" + _table(
-            ["phase", "median", "max", "episodes"], phase_rows
+        times = results.get("sim_time_by_phase_s")
+        times = times if isinstance(times, Mapping) else {}
+        phase_rows = []
+        for phase, s in by_phase.items():
+            t = times.get(phase)
+            time_cells = [_fmt(t.get(f) if isinstance(t, Mapping) else None) for f in ("median", "max")]
+            force_cells = [_fmt(s.get(f) if isinstance(s, Mapping) else None) for f in ("median", "max", "n")]
+            phase_rows.append([_esc(phase), *time_cells, *force_cells])
+        out += "<h3>By phase: simulated time (s) and peak tool force (N)</h3>" + _table(
+            ["phase", "time median", "time max", "peak median", "peak max", "episodes"], phase_rows
         )
     return out
 

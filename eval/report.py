@@ -196,11 +196,16 @@ def results_markdown(results: Mapping[str, Any]) -> str:
     lines += _table(["quantity", "mean", "median", "max", "n"], est_rows)
     by_phase = results.get("peak_tool_force_by_phase_n") or {}
     if by_phase:
-        lines += ["### Peak tool force by phase (N)", ""]
-        rows = [
-            [phase, fmt(s.get("median")), fmt(s.get("max")), s.get("n", 0)] for phase, s in by_phase.items()
-        ]
-        lines += _table(["phase", "median", "max", "episodes"], rows)
+        lines += ["### By phase: simulated time (s) and peak tool force (N)", ""]
+        from eval.stats import phase_time_stats  # here: eval.stats imports eval.output, which imports this
+
+        times = phase_time_stats(results.get("records") or [])
+        rows = []
+        for phase, s in by_phase.items():
+            t = times.get(phase) or {}
+            row = [phase, fmt(t.get("median")), fmt(t.get("max")), fmt(s.get("median")), fmt(s.get("max"))]
+            rows.append([*row, s.get("n", 0)])
+        lines += _table(["phase", "time median", "time max", "peak median", "peak max", "episodes"], rows)
 
     lines += ["## Episodes", ""]
     records = list(results["records"])

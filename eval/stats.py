@@ -122,6 +122,7 @@ def summarise(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         "handle_error_mm": _stats([r.get("handle_error_mm") for r in records], ("mean", "median", "max")),
         "peak_tool_force_n": _stats([r.get("peak_tool_force_n") for r in records], ("median", "max")),
         "peak_tool_force_by_phase_n": _phase_peak_stats(records),
+        "sim_time_by_phase_s": phase_time_stats(records),
         "sim_time_s": _stats(sim, ("median", "mean", "total")),
         # Simulated time of the successful episodes: the time to locate on the phase envs.
         "success_sim_time_s": _stats(
@@ -214,6 +215,24 @@ def _outcome_rates(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         "correct_outcomes": correct,
         "correct_outcome_ci95": list(wilson_interval(correct, n)),
     }
+
+
+def phase_time_stats(records: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, float | int | None]]:
+    """Per phase, over the episodes that entered it: median, mean and max of its simulated seconds.
+
+    A phase lasts from its entry in ``phase_timeline`` to the next entry, or to the episode's end;
+    the end states (``done``, ``stopped``) are not phases.
+    """
+    by_phase: dict[str, list[float]] = {}
+    for r in records:
+        timeline = [(float(t), str(phase)) for t, phase in (r.get("phase_timeline") or [])]
+        if not timeline:
+            continue
+        end = float(r.get("sim_time_s") or 0.0)
+        for (t, phase), (t_next, _) in zip(timeline, [*timeline[1:], (end, "")], strict=True):
+            if phase not in ("done", "stopped"):
+                by_phase.setdefault(phase, []).append(max(0.0, t_next - t))
+    return {phase: _stats(times, ("median", "mean", "max")) for phase, times in by_phase.items()}
 
 
 def _phase_peak_stats(records: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, float | int | None]]:

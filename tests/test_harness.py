@@ -290,9 +290,13 @@ def test_eval_cli_four_episodes_two_workers(tmp_path: Path) -> None:
     by_phase = results["peak_tool_force_by_phase_n"]
     assert set(by_phase) == {"approach"} and by_phase["approach"]["n"] == 4
     assert by_phase["approach"]["max"] == results["peak_tool_force_n"]["max"]
+    # The one phase lasts the whole episode: its time statistics are the episodes' own.
+    times = results["sim_time_by_phase_s"]
+    assert set(times) == {"approach"} and times["approach"]["n"] == 4
+    assert times["approach"]["max"] == max(r["sim_time_s"] for r in records)
     md = (out / "results.md").read_text()
     assert "success rate" in md and "2025 mm" in md and "| 10 |" in md
-    assert "Peak tool force by phase" in md
+    assert "By phase: simulated time (s) and peak tool force (N)" in md
     assert f"mujoco {mujoco.__version__}" in md
     layer = {"c": "C kernels", "numpy": "numpy reference"}[fastpath.backend()]
     assert f"control layer: {layer}." in md
@@ -506,3 +510,17 @@ def test_the_side_balanced_median_weighs_each_handle_side_one_half() -> None:
         summarise([*records[:3], rec("left", 5.0, ok=False)])["success_sim_time_side_balanced_median_s"]
         is None
     )
+
+
+def test_phase_times_run_from_each_phase_change_to_the_next_or_the_end() -> None:
+    from eval.stats import phase_time_stats
+
+    records = [
+        {"phase_timeline": [[0.0, "a"], [10.0, "b"], [25.0, "stopped"]], "sim_time_s": 25.0},
+        {"phase_timeline": [[0.0, "a"], [4.0, "b"]], "sim_time_s": 9.0},
+        {"phase_timeline": [[0.0, "a"]], "sim_time_s": 30.0},
+    ]
+    times = phase_time_stats(records)
+    assert set(times) == {"a", "b"}  # the end states are not phases
+    assert times["a"]["n"] == 3 and times["a"]["median"] == 10.0 and times["a"]["max"] == 30.0
+    assert times["b"]["n"] == 2 and times["b"]["mean"] == (15.0 + 5.0) / 2
