@@ -80,8 +80,9 @@ class ExpertParams:
     # found nothing: from ``search_range`` out to this, on each side (none at or below it).
     search_range_far: float = 1.35
     # m, the reach of an outer pass after the far pass: from ``search_range_far`` out to this, on
-    # each side; in front of the widest door the scenario accepts (2.0 m) the handle is within 1.95 m.
-    search_range_outer: float = 2.0
+    # each side; with the robot up to 1.5 m off the centre of a door up to 2.0 m wide (the
+    # scenario's ranges), the handle lies within about 2.45 m along the door.
+    search_range_outer: float = 2.5
     # m, before the far pass leaves the door-lever gap where a sweep ended without a neck, the tool
     # slides back along the door this far, clear of a lever whose tip may lie over it.
     gap_exit_slide: float = 0.16
@@ -224,7 +225,7 @@ class ExpertParams:
         far = self.search_range_far
         require(finite(far) and 0.0 <= far <= 2.0, "search_range_far", "m must be in [0, 2] m")
         outer = self.search_range_outer
-        require(finite(outer) and 0.0 <= outer <= 2.0, "search_range_outer", "m must be in [0, 2] m")
+        require(finite(outer) and 0.0 <= outer <= 3.0, "search_range_outer", "m must be in [0, 3] m")
         lift = self.max_walk_lift
         require(finite(lift) and 0.0 <= lift <= 0.2, "max_walk_lift", "m must be in [0, 0.2] m")
         require(

@@ -458,7 +458,7 @@ def test_the_turn_and_push_checks_are_range_checked() -> None:
         ("search_lifts", (0.0, 0.1), r"one or more lifts in \[-0.06, 0.06\] m"),
         ("max_walk_lift", 0.3, r"\[0, 0.2\] m"),
         ("search_range_far", 2.5, r"\[0, 2\] m"),
-        ("search_range_outer", 2.5, r"\[0, 2\] m"),
+        ("search_range_outer", 3.5, r"\[0, 3\] m"),
         ("door_yield_time", 0.0, r"s must be > 0"),
         ("door_yield_distance", -0.01, r"m must be >= 0"),
         ("gap_exit_slide", 0.3, r"\[0, search_step=0.25\] m"),
@@ -504,7 +504,7 @@ def test_a_search_past_the_walls_end_turns_to_the_other_side_and_an_outer_pass_f
     # A 1.0 m door with the robot 1.5 m to its left, in front of the wall: the handle is 1.94 m to
     # the right.  Searching left, the far pass (the second: the first met nothing) touches
     # nothing past the wall's end (2.5 m from the door's centre); the left is searched out, and
-    # the outer pass (1.35-2.0 m, the third) goes on on the right alone and finds the handle.
+    # the outer pass (1.35-2.5 m, the third) goes on on the right alone and finds the handle.
     scenario = {
         **NOISELESS,
         "door_yaw_deg": 0.0,
@@ -663,3 +663,36 @@ def test_a_high_lever_met_side_on_by_a_far_pass_is_searched_for_at_the_raised_he
 def test_the_lever_front_settings_are_range_checked(field: str, value: float) -> None:
     with pytest.raises(ValueError, match=f"ExpertParams.{field}="):
         ExpertParams(**{field: value})
+
+
+@pytest.mark.integration
+def test_a_handle_2_1_m_along_a_wide_door_from_an_off_centre_start_is_found_by_the_outer_pass() -> None:
+    # Suite `envelope`, seed 31 (noise-free): a 1.9 m door, the robot 1.35 m off its centre, the
+    # handle about 2.1 m to the left along the door.  With the outer pass reaching 2.0 m the
+    # search ended handle_not_found; the scenario's ranges put handles up to ~2.45 m away.
+    scenario = {
+        **NOISELESS,
+        "door_width": 1.9012,
+        "door_height": 1.4151,
+        "handle_height": 1.0274,
+        "handle_side": "left",
+        "door_yaw_deg": 15.9685,
+        "door_distance": 0.1357,
+        "lateral_offset": -1.3464,
+        "closer_stiffness": 35.306,
+        "closer_damping": 489.3348,
+        "floor_friction": 0.3328,
+        "hinge_friction": 16.8494,
+        "door_thickness": 0.052,
+        "handle_backset": 0.0604,
+        "handle_lever_length": 0.1318,
+        "handle_neck_radius": 0.0107,
+        "handle_rose_radius": 0.032,
+        "closer_preload": 0.8665,
+    }
+    result = run_expert(scenario, max_steps=15000, stop_after_phase="locate_handle")
+    expert = result["expert"]
+    assert expert.stop_reason is None and expert.phase == "open_door", expert.stop_reason
+    assert expert.estimates["search_passes"] == 3  # the first, the far one, the outer one
+    _, handle_err = _errors(result)
+    assert handle_err < 10.0
