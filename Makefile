@@ -40,7 +40,7 @@ results: setup
 	$(EVAL) --suite wide --episodes 100 --seed 3000 --out $(RESULTS)/wide100
 	$(EVAL) --env HexDoorLocateHandle-v0 --suite paper --episodes 10 --seed 5000 --out $(RESULTS)/locate_handle10
 	$(EVAL) --suite broad --episodes 24 --seed 0 --out $(RESULTS)/broad24
-	$(EVAL) --suite envelope --episodes 24 --seed 0 --out $(RESULTS)/envelope24
+	$(EVAL) --suite envelope --episodes 100 --seed 0 --out $(RESULTS)/envelope100
 	$(EVAL) --suite pull --episodes 40 --seed 0 --out $(RESULTS)/pull40
 	$(EVAL) --suite mixed --episodes 40 --seed 0 --out $(RESULTS)/mixed40
-	$(PY) -m eval.cli report $(addprefix $(RESULTS)/,paper100 blocked20 wide100 locate_handle10 broad24 envelope24 pull40 mixed40) --out docs/results.md
+	$(PY) -m eval.cli report $(addprefix $(RESULTS)/,paper100 blocked20 wide100 locate_handle10 broad24 envelope100 pull40 mixed40) --out docs/results.md

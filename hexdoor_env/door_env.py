@@ -25,7 +25,13 @@ from hexdoor_env.gait import GaitParams
 from hexdoor_env.geometry import DEFAULT_GEOMETRY, RobotGeometry
 from hexdoor_env.physics import HexdoorPhysics
 from hexdoor_env.memory import release_freed_memory
-from hexdoor_env.scenario import Scenario, ScenarioDistribution, paper_distribution, pinned_from_reset_options
+from hexdoor_env.scenario import (
+    ROBOT_PUSH_FORCE,
+    Scenario,
+    ScenarioDistribution,
+    paper_distribution,
+    pinned_from_reset_options,
+)
 from hexdoor_env.scene import WALL_THICKNESS, build_scene
 
 FloatArray = NDArray[np.float64]
@@ -71,9 +77,10 @@ _GRAVITY_WORLD_Z = -9.81  # m/s^2, the world's gravity is (0, 0, -9.81)
 _Force = tuple[float, float, float]  # a force 3-vector as Python floats
 _SETTLE_TICKS = 300  # 0.3 s of standing before the episode starts
 _FALL_TILT = math.radians(30.0)  # rad, a body tilted further has fallen
-#: N, tool force above which no tripod lifts (``gait_contact_force``): above what the tool needs to hold a
-#: stiff closer's leaf open while the legs step (measurements: docs/expert_parameters.md#env-constants).
-DEFAULT_GAIT_CONTACT_FORCE = 65.0
+#: N, tool force above which no tripod lifts (``gait_contact_force``): the robot's push, ``ROBOT_PUSH_FORCE``,
+#: so the legs still step while the tool holds open the stiffest leaf the robot can open, and a door that
+#: needs more stalls the walk (measurements: docs/expert_parameters.md#env-constants).
+DEFAULT_GAIT_CONTACT_FORCE = ROBOT_PUSH_FORCE
 #: N, the default ``leaf_force_limit``: a pull door's leaf pressing on one of the robot's geoms that
 #: the F/T sensor does not carry (deck, cabinet, skirt, a leg's struts or U joints) with more than
 #: this ends the episode as ``force_limit``.  The tool's limit (the paper's 250 N task stop) applied to
@@ -217,7 +224,7 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
     | render_mode | None | "rgb_array" or "human" (MuJoCo's passive viewer; needs a display) |
     | width, height, camera, shadows | 640, 480, "front", True | rendering |
     | touch_force_rise | 25.0 | N, tool-force rise within a step that stops the body (None: off) |
-    | gait_contact_force | 65.0 | N, tool force above which no tripod lifts |
+    | gait_contact_force | 100.0 | N, tool force above which no tripod lifts (``ROBOT_PUSH_FORCE``) |
     | geometry | DEFAULT_GEOMETRY | robot dimensions |
     | stop_action | False | a 7th action component, the safe stop (see Action Space) |
 

@@ -22,10 +22,11 @@ environment step):
 
 No tripod lifts while the tool is pressed against something (the environment
 passes ``hold=True`` when the measured tool force exceeds its
-``gait_contact_force``, 65 N by default): unloading three legs shifts the body
+``gait_contact_force``, 100 N by default): unloading three legs shifts the body
 by a millimetre or two, which a stiff contact turns into hundreds of newtons.
 (A robot holding a door with a stiff closer open must still step: at 30 N the
-``wide`` suite's walk-throughs timed out, and at 50 N that of its stiffest closer.)  Only one tripod
+``wide`` suite's walk-throughs timed out, at 50 N that of its stiffest closer, and at 65 N
+those of two ``envelope`` doors that need 94-98 N.)  Only one tripod
 is ever in the air, so at least three feet always stand.  The
 gait knows only commanded quantities (odometry); it reads nothing from the
 simulator.  While a tripod swings the body keeps following the action; the

@@ -743,12 +743,15 @@ class ExpertPolicy:
                 g_prime = self.position
                 lever = yield from self._guarded(-up, p.drop_max, self._pulse(1, 1.0))
                 if lever is None:
+                    yield from self._move_to(g_prime)
+                    # The lever may point the way the sweep went (a start beyond the handle).
+                    if (yield from self._neck_from_beyond(base, side, f_pos, right, up, forward)):
+                        return True
                     self._side_on_pulse = True
                     distance = float((f_pos - base) @ (side * right))
                     if self._side_on_at is None or distance > self._side_on_at[1]:
                         self._side_on_at = (side, distance)
-                    yield from self._move_to(g_prime)
-                    travelled += float((f_pos - base) @ (side * right))
+                    yield from self._leave_gap(base, right, forward)
                     break  # "the handle is not in this direction"
                 self._handle_found(side, e_prime, f_pos, lever, right, up)
                 self._check_handle_height()
@@ -756,6 +759,56 @@ class ExpertPolicy:
             else:  # the sweep reached ``reach`` without a neck: the tool is in the gap there
                 self._gap_end = (side, base)
         return False
+
+    def _neck_from_beyond(
+        self,
+        base: FloatArray,
+        side: float,
+        f_pos: FloatArray,
+        right: FloatArray,
+        up: FloatArray,
+        forward: FloatArray,
+    ) -> Generator[FloatArray, FloatArray, bool]:
+        """After a neck with no lever below the back-off: look for the lever past the neck.
+
+        A sweep that meets the neck from the side its lever does not point to (the robot started
+        beyond the handle) drops beside the neck onto nothing.  The tool leaves the gap, moves in
+        front of the lever past its tip (``lever_front_slide`` beyond the neck), touches the door
+        there and sweeps back; a neck met so has its lever on the near side, and the drop onto it
+        gives Eq. (17) its three contacts as usual.  True once the handle is found; False (the
+        tool out of the gap) where that finds no neck and lever, as a lever above the rod's reach
+        gives.
+        """
+        p = self.params
+        self.estimates["neck_from_beyond_tries"] = self.estimates.get("neck_from_beyond_tries", 0) + 1
+        yield from self._leave_gap(base, right, forward)
+        past = f_pos + side * right * p.lever_front_slide
+        yield from self._move_to(past + forward * float((self.position - past) @ forward))
+        gap = self._plane_distance(self.tool_tip()) - p.rod_radius
+        touch = self._pulse(2, 1.0)
+        hit = yield from self._guarded(forward, gap + 0.05, touch, fast_for=max(0.0, gap - 0.02))
+        if hit is None or self._touch_stands_off(hit, None):
+            yield from self._leave_gap(base, right, forward)
+            return False
+        yield from self._move_to(hit - forward * p.gap_backoff)
+        neck = yield from self._guarded(
+            -side * right, p.lever_front_slide + 0.05, self._pulse(0, side), speed=p.search_speed
+        )
+        if neck is None:
+            yield from self._leave_gap(base, right, forward)
+            return False
+        yield from self._move_to(neck + side * right * p.lever_backoff)
+        yield from self._legs_follow()
+        g_prime = self.position
+        lever = yield from self._guarded(-up, p.drop_max, self._pulse(1, 1.0))
+        if lever is None:
+            yield from self._move_to(g_prime)
+            yield from self._leave_gap(base, right, forward)
+            return False
+        self.estimates["neck_from_beyond"] = True
+        self._handle_found(-side, hit, neck, lever, right, up)
+        self._check_handle_height()
+        return True
 
     def _leave_gap(self, base: FloatArray, right: FloatArray, forward: FloatArray) -> Script:
         """Back out of the door-lever gap, straight away from the door, to ``base``'s standoff.

@@ -696,3 +696,34 @@ def test_a_handle_2_1_m_along_a_wide_door_from_an_off_centre_start_is_found_by_t
     assert expert.estimates["search_passes"] == 3  # the first, the far one, the outer one
     _, handle_err = _errors(result)
     assert handle_err < 10.0
+
+
+@pytest.mark.integration
+def test_a_neck_met_from_the_side_its_lever_does_not_point_to_is_found_again_from_beyond_it() -> None:
+    # Suite `envelope`, seed 88 (noise-free): the robot starts 0.98 m off the centre of a 1.19 m
+    # door, beyond the handle, whose lever points away from it.  The sweep meets the neck from the
+    # lever's far side and the drop there meets nothing (before: on to the raised pass and
+    # handle_not_found).  The tool goes round in front of the lever, touches the door past its tip
+    # and sweeps back onto the neck from the lever's side.
+    scenario = {
+        **NOISELESS,
+        "door_width": 1.1904,
+        "door_height": 2.4954,
+        "handle_height": 1.0294,
+        "handle_side": "right",
+        "door_yaw_deg": 14.6195,
+        "door_distance": 0.21,
+        "lateral_offset": -0.9815,
+        "handle_backset": 0.0678,
+        "handle_lever_length": 0.1003,
+        "handle_neck_radius": 0.0121,
+        "handle_lever_radius": 0.0088,
+        "handle_rose_radius": 0.0309,
+    }
+    result = run_expert(scenario, max_steps=15000, stop_after_phase="locate_handle")
+    expert = result["expert"]
+    assert expert.stop_reason is None and expert.phase == "open_door", expert.stop_reason
+    assert expert.estimates["neck_from_beyond"] is True
+    assert expert.estimates["search_passes"] == 1
+    _, handle_err = _errors(result)
+    assert handle_err < 10.0
