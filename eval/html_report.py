@@ -259,7 +259,7 @@ def _summary(results: Mapping[str, Any]) -> str:
     rows: list[tuple[str, str | None]] = [
         ("success rate", _rate(results, "success_rate", "successes", "success_ci95")),
         (
-            "correct-outcome rate (success on an openable door, safe stop on one the robot cannot open)",
+            "correct-outcome rate (success, or a safe stop on a door the robot cannot open)",
             _rate(results, "correct_outcome_rate", "correct_outcomes", "correct_outcome_ci95"),
         ),
         ("crashes", _fmt(results["crashes"]) if "crashes" in results else None),

@@ -121,7 +121,7 @@ def results_markdown(results: Mapping[str, Any]) -> str:
                 _rate(results["success_rate"], results["successes"], n, results["success_ci95"]),
             ],
             [
-                "correct outcome rate (success on an openable door, safe stop on one the robot cannot open)",
+                "correct outcome rate (success, or a safe stop on a door the robot cannot open)",
                 _rate(
                     results["correct_outcome_rate"],
                     results["correct_outcomes"],

@@ -203,8 +203,8 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
     when the robot pushes it).  ``info["force_limit_by"]`` says which limit ended a
     ``force_limit`` episode: ``"tool"`` (the F/T sensor's) or ``"leaf"`` (the leaf on the body
     or a leg); ``""`` before that.
-    ``info["correct_outcome"]`` is true for success on an openable door and for
-    ``blocked`` on one this robot cannot open: locked, with a jammed handle, or with a closer
+    ``info["correct_outcome"]`` is true for success (a door gone through was within reach) and for
+    ``blocked`` on a door this robot cannot open: locked, with a jammed handle, or with a closer
     that needs more push than the robot has (``Scenario.openable_by``).
     Truncation comes from
     ``max_episode_steps`` in ``register()`` (15000 steps = 300 s; the expert's times are in
@@ -731,7 +731,8 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
         views = physics.views
         reason = self._terminated_reason
         success = reason == "success"
-        correct = success if self.scenario.openable_by(self.geometry) else (reason == "blocked")
+        # A door gone through is always right; a safe stop only where the door is out of reach.
+        correct = success or (reason == "blocked" and not self.scenario.openable_by(self.geometry))
         q = physics.root_qpos
         info: dict[str, Any] = {
             "is_success": success,
