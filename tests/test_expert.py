@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import hexdoor_env  # noqa: F401
+from hexdoor_env.scenario import Scenario
 from policies.expert import ExpertParams, ExpertPolicy
 
 NOISELESS = {"ft_noise_std": 0.0, "lateral_offset": 0.0}
@@ -552,6 +553,27 @@ def test_a_door_too_heavy_to_push_through_stops_in_the_walk_through_below_the_fo
     assert expert.estimates["failed_phase"] == "walk_through"
     assert info["correct_outcome"]  # beyond the robot's push: the stop is right
     assert 0.05 < info["door_angle"] < 0.5  # unlatched and pushed a little, not through
+    assert info["peak_tool_force"] < 150.0
+
+
+@pytest.mark.integration
+def test_a_door_a_little_beyond_the_robots_push_may_open_and_its_success_is_correct() -> None:
+    # The same door with a closer preloaded less: it needs 104.8 N at the free edge, more than
+    # ROBOT_PUSH_FORCE (100 N), so it is not `openable`; the legs still step at up to 100 N of
+    # tool force and the robot gets through.  A door gone through was within reach: the success
+    # is a correct outcome (a safe stop would have been one too).
+    scenario = {
+        **NOISELESS,
+        "door_yaw_deg": 0.0,
+        "handle_side": "right",
+        "closer_stiffness": 60.0,
+        "closer_preload": 0.6,
+    }
+    assert not Scenario.from_dict({**Scenario().to_dict(), **scenario}).openable
+    result = run_expert(scenario, max_steps=15000)
+    info, expert = result["info"], result["expert"]
+    assert info["termination"] == "success", (info["termination"], expert.stop_reason)
+    assert info["correct_outcome"]
     assert info["peak_tool_force"] < 150.0
 
 
