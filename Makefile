@@ -30,7 +30,7 @@ lint: setup
 bench: setup
 	MUJOCO_GL=$(MUJOCO_GL) $(PY) -m bench.run_all
 
-# docs/results.md from fresh runs (about 40 min on 2 cores): the eight runs it reports, then the
+# docs/results.md from fresh runs (about 1.5 h on 2 cores): the eight runs it reports, then the
 # report.  A run whose folder holds its settings already is resumed (--resume keeps the episodes it
 # finished), so an interrupted `make results` goes on.
 RESULTS := out/results
