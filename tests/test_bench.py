@@ -61,15 +61,19 @@ def test_bench_env_reports_the_paired_ratios(tmp_path: Path) -> None:
     assert result["control_backend"] == fastpath.backend()
 
 
-def test_parallel_physics_pass_repeats_for_its_duration() -> None:
+def test_parallel_physics_pass_repeats_for_its_duration(monkeypatch: pytest.MonkeyPatch) -> None:
     from bench import bench_parallel
 
     states, frame_skip = bench_parallel.record_states(20, 5)
     model = bench_parallel._physics_model()
     overall, passes = bench_parallel.physics_pass(model, states, frame_skip)
     assert len(passes) == 1 and overall > 0.0
+    # A clock that advances 10 ms a reading (two readings a pass, one before): 50 ms is three
+    # passes, however loaded the machine is.
+    ticks = iter(range(1000))
+    monkeypatch.setattr(bench_parallel.time, "perf_counter", lambda: 0.01 * next(ticks))
     overall, passes = bench_parallel.physics_pass(model, states, frame_skip, min_seconds=0.05)
-    assert len(passes) >= 2  # four states x 20 ticks is far less than 50 ms
+    assert len(passes) == 3
     # The overall figure is the mean of equal-sized passes: inside their range (to rounding).
     assert min(passes) * (1 - 1e-12) <= overall <= max(passes) * (1 + 1e-12)
 
