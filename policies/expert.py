@@ -687,10 +687,7 @@ class ExpertPolicy:
                 self._search_cycles += 1
                 self.estimates["search_cycles"] = self._search_cycles
                 # 4a: touch the door, back off into the gap between door and lever.
-                gap = self._plane_distance(self.tool_tip()) - p.rod_radius
-                hit = yield from self._guarded(
-                    forward, gap + 0.05, self._pulse(2, 1.0), fast_for=max(0.0, gap - 0.02)
-                )
+                hit = yield from self._touch_door(forward)
                 if (
                     hit is not None
                     and front_slides < p.lever_front_retries
@@ -784,9 +781,7 @@ class ExpertPolicy:
         yield from self._leave_gap(base, right, forward)
         past = f_pos + side * right * p.lever_front_slide
         yield from self._move_to(past + forward * float((self.position - past) @ forward))
-        gap = self._plane_distance(self.tool_tip()) - p.rod_radius
-        touch = self._pulse(2, 1.0)
-        hit = yield from self._guarded(forward, gap + 0.05, touch, fast_for=max(0.0, gap - 0.02))
+        hit = yield from self._touch_door(forward)
         if hit is None or self._touch_stands_off(hit, None):
             yield from self._leave_gap(base, right, forward)
             return False
@@ -809,6 +804,13 @@ class ExpertPolicy:
         self._handle_found(-side, hit, neck, lever, right, up)
         self._check_handle_height()
         return True
+
+    def _touch_door(self, forward: FloatArray) -> Generator[FloatArray, FloatArray, FloatArray | None]:
+        """A guarded move to the door (fast up to 2 cm short of the plane estimate): the touch, or None."""
+        gap = self._plane_distance(self.tool_tip()) - self.params.rod_radius
+        return (
+            yield from self._guarded(forward, gap + 0.05, self._pulse(2, 1.0), fast_for=max(0.0, gap - 0.02))
+        )
 
     def _leave_gap(self, base: FloatArray, right: FloatArray, forward: FloatArray) -> Script:
         """Back out of the door-lever gap, straight away from the door, to ``base``'s standoff.
