@@ -379,6 +379,19 @@ def test_curriculum_settings_are_checked() -> None:
         parse_curriculum({"level": 1.5})
     with pytest.raises(ValueError, match="staged=2 must be true or false"):
         parse_curriculum({"staged": 2})
+    with pytest.raises(ValueError, match=r"entropy=-0\.1 must be >= 0"):
+        parse_curriculum({"entropy": -0.1})
+    with pytest.raises(ValueError, match=r"entropy_from=2\.5 must be a whole number"):
+        parse_curriculum({"entropy_from": 2.5})
+
+
+def test_the_curriculum_entropy_bonus_starts_at_its_level() -> None:
+    from train.curriculum import entropy_at, parse_curriculum
+
+    settings = parse_curriculum({"staged": True, "entropy": 0.02, "entropy_from": 3})
+    assert [entropy_at(level, settings, 0.0) for level in range(5)] == [0.0, 0.0, 0.0, 0.02, 0.02]
+    off = parse_curriculum({"staged": True, "entropy_from": 3})  # entropy 0: the run's own always
+    assert [entropy_at(level, off, 0.005) for level in range(5)] == [0.005] * 5
 
 
 @pytest.mark.integration
@@ -404,6 +417,32 @@ def test_training_with_the_staged_curriculum_sets_the_start_stages(tmp_path) -> 
     # SB3 resets the envs before the callback runs: the first episode is the task's own start.
     assert stages[0] == START_STAGES.index("own") and len(stages) > 1
     assert set(stages[1:]) <= {0, 1}  # level 1: in the gap, or the stage before it (at the neck)
+
+
+@pytest.mark.integration
+def test_the_curriculum_sets_ppo_entropy_from_its_level(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    import csv
+
+    from stable_baselines3 import PPO
+
+    from tests.helpers import tiny_guarded_training
+
+    # From the first level on (the gap): every update of the run uses the bonus, and the model keeps it.
+    plan = {
+        "staged": True,
+        "focus": 0.6,
+        "advance_at": 0.8,
+        "window": 20,
+        "level": 1,
+        "entropy": 0.03,
+        "entropy_from": 1,
+    }
+    result = tiny_guarded_training(tmp_path, hyperparams={"curriculum": plan})
+    with (result.run_dir / "progress.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    used = [float(r["curriculum/ent_coef"]) for r in rows if r.get("curriculum/ent_coef")]
+    assert used and set(used) == {0.03}, used
+    assert PPO.load(result.model_path).ent_coef == 0.03
 
 
 def test_a_body_too_low_to_lift_a_foot_stalls_instead_of_shaking_the_tool() -> None:

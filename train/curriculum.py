@@ -20,6 +20,13 @@ advances when the success over the last ``window`` episodes that started at stag
 ``advance_at``.  ``level`` is the first level (a resumed run's).  ``start_share`` and ``step``
 are not used then.
 
+``entropy`` > 0 with ``entropy_from`` = L sets PPO's ``ent_coef`` to ``entropy`` from level L on
+(before it the run's own ``ent_coef``).  Why: each stage adds one decision at the front of the
+search, taken from a state the policy has not been trained on; a policy whose action
+distribution has already narrowed may never try the one move that stage needs (a run that
+stalled at the task's own start tried no door touch first in 166 starts), and an entropy bonus
+from that stage on keeps trying the others while the stages before it stay learned.
+
 Only the training envs get easy starts; evaluations (``EvalCallback``, ``hexdoor eval``) use the
 task's own start.  The physics, the observation, the rewards and success never change.
 """
@@ -30,7 +37,7 @@ from collections import deque
 from collections.abc import Mapping
 from typing import Any
 
-__all__ = ["CURRICULUM_KEYS", "parse_curriculum", "stage_probs", "start_curriculum_callback"]
+__all__ = ["CURRICULUM_KEYS", "entropy_at", "parse_curriculum", "stage_probs", "start_curriculum_callback"]
 
 #: Keys of the yml's ``curriculum:`` section, with their defaults.
 CURRICULUM_KEYS: dict[str, float] = {
@@ -41,6 +48,8 @@ CURRICULUM_KEYS: dict[str, float] = {
     "staged": 0.0,
     "focus": 0.6,
     "level": 0.0,
+    "entropy": 0.0,
+    "entropy_from": 0.0,
 }
 
 
@@ -69,6 +78,10 @@ def parse_curriculum(value: Any) -> dict[str, float] | None:
         raise ValueError(f"curriculum window={out['window']!r} must be a whole number >= 1")
     if out["level"] < 0 or out["level"] != int(out["level"]):
         raise ValueError(f"curriculum level={out['level']!r} must be a whole number >= 0")
+    if out["entropy"] < 0.0:
+        raise ValueError(f"curriculum entropy={out['entropy']!r} must be >= 0")
+    if out["entropy_from"] < 0 or out["entropy_from"] != int(out["entropy_from"]):
+        raise ValueError(f"curriculum entropy_from={out['entropy_from']!r} must be a whole number >= 0")
     if out["staged"] not in (0.0, 1.0):
         raise ValueError(f"curriculum staged={value.get('staged')!r} must be true or false")
     return out
@@ -92,6 +105,24 @@ def stage_probs(level: int, n_stages: int, focus: float) -> list[float]:
     return probs
 
 
+def entropy_at(level: int, settings: Mapping[str, float], own: float) -> float:
+    """PPO's ``ent_coef`` at curriculum ``level``: ``entropy`` from ``entropy_from`` on, else ``own``."""
+    if settings["entropy"] > 0.0 and level >= int(settings["entropy_from"]):
+        return float(settings["entropy"])
+    return float(own)
+
+
+def _set_entropy(model: Any, level: int, settings: Mapping[str, float], own: float | None) -> float | None:
+    """Set ``model.ent_coef`` for ``level``; returns the run's own (None: not on-policy; SAC's is its own)."""
+    from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+
+    if not isinstance(model, OnPolicyAlgorithm):
+        return None
+    own = float(model.ent_coef) if own is None else own
+    model.ent_coef = entropy_at(level, settings, own)
+    return own
+
+
 def start_curriculum_callback(settings: Mapping[str, float], verbose: int = 0) -> Any:
     """A ``BaseCallback`` that runs the curriculum on the training envs (built lazily: SB3 imports torch)."""
     from stable_baselines3.common.callbacks import BaseCallback
@@ -111,12 +142,14 @@ def start_curriculum_callback(settings: Mapping[str, float], verbose: int = 0) -
             self.recent: deque[float] = deque(maxlen=self.window)
             # (env step, share of the task's own starts), or (env step, level) when staged
             self.stages: list[tuple[int, float]] = []
+            self.own_ent_coef: float | None = None  # the run's ent_coef, before any stage's
 
         def _apply(self) -> None:
             if self.staged:
                 probs = stage_probs(self.level, len(START_STAGES), self.focus)
                 self.training_env.env_method("set_start_stage_probs", probs)
                 self.stages.append((int(self.num_timesteps), float(self.level)))
+                self.own_ent_coef = _set_entropy(self.model, self.level, settings, self.own_ent_coef)
                 if self.verbose:
                     name = START_STAGES[self.level]
                     print(f"curriculum: level {self.level} ({name}) at step {self.num_timesteps}")
@@ -145,6 +178,10 @@ def start_curriculum_callback(settings: Mapping[str, float], verbose: int = 0) -
                     self.recent.clear()
                     self._apply()
                 self.logger.record("curriculum/level", self.level)
+                if self.own_ent_coef is not None:
+                    self.logger.record(
+                        "curriculum/ent_coef", entropy_at(self.level, settings, self.own_ent_coef)
+                    )
                 return True
             if self.share < 1.0 and full and rate >= self.advance_at:
                 self.share = min(1.0, self.share + self.step)
