@@ -925,10 +925,13 @@ class ExpertPolicy:
         start = self.position
         press = start - up * p.press_depth
         stalled_steps = 0
+        push_peak = 0.0
         hold_forces: list[float] = []
         while float((self.position - start) @ forward) < p.push_distance:
             self._check_timeout()
             hold_forces.append(float(np.hypot(self.wrench[0], self.wrench[1])))
+            push_peak = max(push_peak, float(self.wrench[2]))
+            self.estimates["push_peak_force"] = push_peak
             if self.wrench[2] > p.blocked_force:
                 stalled_steps += 1
                 if stalled_steps >= 3:  # three steps in a row: not a transient
@@ -1024,6 +1027,7 @@ class ExpertPolicy:
         lever_top = float(self.handle_origin @ up) + p.handle_lever_radius
         home_height = lever_top + p.rod_radius + p.walk_tool_clearance - tip_above_body
         # Not higher than the legs walk well: over a high handle the clearance shrinks instead.
+        self.estimates["walk_lift_wanted"] = float(home_height)
         home_height = min(home_height, p.max_walk_lift)
         # Eq. (19): up over the handle, keeping the tool pressed on the door; at least to the
         # walking height, so the walk needs no rise while the tool slides on the leaf (a rise

@@ -122,7 +122,11 @@ class ExpertParams:
     push_distance: float = (
         0.045  # m, forward push with the handle held (the bolt clears the strike after ~4 cm)
     )
-    blocked_force: float = 120.0  # N, F_z while pushing that means the door is blocked
+    # N, F_z while pushing that means the door is blocked.  The unlatching push of a door that
+    # opens stays far below it (24-56 N on the envelope's heaviest doors), a latched door's push
+    # climbs to a plateau of about 105 N, where the rod can slip off the lever into a 260-270 N
+    # jolt (docs/expert_parameters.md).
+    blocked_force: float = 85.0
     # Pull doors (the paper: "with some revisions on the trajectory planning"). A push that stalls
     # against ``blocked_force`` before ``pull_detect_travel`` of travel, with the handle turned,
     # may be a pull door on its stop: the expert then pulls, the lever held, along the arc of the
@@ -143,7 +147,7 @@ class ExpertParams:
     walk_tool_clearance: float = 0.03  # m, tool tip above the lever top while walking through
     # m, the most the body rises above its start height for the walk-through; over it the tool's
     # clearance above the lever shrinks instead.
-    max_walk_lift: float = 0.135
+    max_walk_lift: float = 0.125
     # m, Eq. (20) with an inset: the robot's handle-side edge ends this far beyond the handle,
     # towards the leaf's free edge, and the hinge side gets as much more room.
     walk_inset: float = 0.03

@@ -578,6 +578,35 @@ def test_a_door_a_little_beyond_the_robots_push_may_open_and_its_success_is_corr
 
 
 @pytest.mark.integration
+def test_a_locked_doors_push_stops_before_the_rod_slips_off_the_lever() -> None:
+    # Suite `envelope`, seed 87: a locked door whose handle turns.  The unlatching push climbs to
+    # about 105 N against the leaf that does not give; with blocked_force at 120 N the stall rule
+    # never fired, the rod slipped off the lever and the tool met 270 N (force_limit).
+    from eval.harness import run_episode
+
+    record = run_episode("expert", "envelope", 87)
+    assert record["scenario"]["locked"]
+    assert record["termination"] == "blocked" and record["correct_outcome"], record["termination"]
+    assert record["stop_reason"] == "door_blocked"
+    assert record["estimates"]["push_peak_force"] > ExpertParams().blocked_force
+    assert record["peak_tool_force_n"] < 150.0
+
+
+@pytest.mark.integration
+def test_a_walk_over_a_high_handle_keeps_the_legs_in_reach() -> None:
+    # Suite `envelope`, seed 69: a 1.052 m handle, whose lever the walk-through would clear at a
+    # rise of 0.135 m.  At that rise one chain of leg 1 stayed at the end of its stroke, the body
+    # could not advance and a landing tripod jolted the tool to 256 N (force_limit); capped at
+    # max_walk_lift the walk goes through.
+    from eval.harness import run_episode
+
+    record = run_episode("expert", "envelope", 69)
+    assert record["estimates"]["walk_lift_wanted"] > ExpertParams().max_walk_lift
+    assert record["is_success"], record["termination"]
+    assert record["peak_tool_force_n"] < 200.0
+
+
+@pytest.mark.integration
 def test_a_jammed_handle_ends_door_blocked_before_any_push() -> None:
     # The handle turns 0.03 rad of free play and meets its stop: the end-stop force comes after
     # ~0.18 rad of the estimated arc, short of turn_min_angle, and the expert stops there.
