@@ -109,10 +109,23 @@ def results_markdown(results: Mapping[str, Any]) -> str:
         f"{n} episodes, seeds {results['seeds'][0]}..{results['seeds'][1]}, at most "
         f"{results['max_steps']} steps each, {results['workers']} worker(s).",
         "",
-        "## Summary",
-        "",
     ]
+    lines += _summary_section(results, n)
+    lines += _setting_section(results, n)
+    lines += _outcomes_section(results, n)
+    lines += _accuracy_section(results)
+    lines += _episodes_section(list(results["records"]))
+    files = results.get("files") or {}
+    if files:
+        lines += ["## Files", ""] + [f"- {k}: `{v}`" for k, v in files.items()] + [""]
+    lines += [f"Paper: {results['paper_setting']['reference']}.", ""]
+    return "\n".join(lines)
+
+
+def _summary_section(results: Mapping[str, Any], n: int) -> list[str]:
+    """Success and correct-outcome rates, times, throughput, and the software that ran."""
     sim, wall = results["sim_time_s"], results["wall_time_s"]
+    lines = ["## Summary", ""]
     lines += _table(
         ["metric", "value"],
         [
@@ -151,13 +164,21 @@ def results_markdown(results: Mapping[str, Any]) -> str:
             "Software: " + ", ".join(f"{name} {version}" for name, version in versions.items()) + layer + ".",
             "",
         ]
-    lines += ["## Setting: this suite next to the paper", ""]
+    return lines
+
+
+def _setting_section(results: Mapping[str, Any], n: int) -> list[str]:
+    """The suite's scenario ranges next to the paper's setting."""
+    lines = ["## Setting: this suite next to the paper", ""]
     suite = results["suite_setting"]
     rows = [[label, paper, _rule(suite[field])] for label, field, paper in _PAPER_ROWS if field in suite]
     rows.append(["results reported", str(results["paper_setting"]["results"]), f"{n} episodes (this run)"])
-    lines += _table(["", "paper (Chen, Gao & Pan 2017)", f"suite `{results['suite']}`"], rows)
+    return lines + _table(["", "paper (Chen, Gao & Pan 2017)", f"suite `{results['suite']}`"], rows)
 
-    lines += ["## Outcomes", ""]
+
+def _outcomes_section(results: Mapping[str, Any], n: int) -> list[str]:
+    """Outcome counts, failures by phase, termination and force limit, and by opening direction."""
+    lines = ["## Outcomes", ""]
     lines += _counts("All episodes by outcome", results["outcomes"], n)
     lines += _counts(
         "Failures by phase (the phase the policy ended in)", results["failures_by_phase"], results["failures"]
@@ -186,9 +207,12 @@ def results_markdown(results: Mapping[str, Any]) -> str:
         ]
         lines += ["### By opening direction (the robot is not told it)", ""]
         lines += _table(["opening", "episodes", "success", "correct outcome"], rows)
-    lines += [f"A failure is {results['failure_definition']}.", ""]
+    return [*lines, f"A failure is {results['failure_definition']}.", ""]
 
-    lines += ["## Estimation accuracy and forces", ""]
+
+def _accuracy_section(results: Mapping[str, Any]) -> list[str]:
+    """Estimation errors, and simulated time and peak tool force by phase."""
+    lines = ["## Estimation accuracy and forces", ""]
     est_rows = []
     for key, label in ESTIMATION_ROWS:
         s = results.get(key) or {}
@@ -206,47 +230,49 @@ def results_markdown(results: Mapping[str, Any]) -> str:
             row = [phase, fmt(t.get("median")), fmt(t.get("max")), fmt(s.get("median")), fmt(s.get("max"))]
             rows.append([*row, s.get("n", 0)])
         lines += _table(["phase", "time median", "time max", "peak median", "peak max", "episodes"], rows)
+    return lines
 
-    lines += ["## Episodes", ""]
-    records = list(results["records"])
-    ep_rows = []
-    for r in records[:MAX_EPISODE_ROWS]:
-        sc = r.get("scenario") or {}
-        ep_rows.append(
-            [
-                r.get("seed"),
-                r.get("outcome"),
-                fmt(r.get("correct_outcome")),
-                r.get("final_phase") or "-",
-                r.get("stop_reason") or "-",
-                fmt(sc.get("door_yaw_deg"), 1),
-                sc.get("handle_side", "-"),
-                fmt(r.get("door_yaw_error_deg")),
-                fmt(r.get("handle_error_mm"), 1),
-                fmt(r.get("peak_tool_force_n"), 1),
-                fmt(r.get("sim_time_s"), 1),
-                fmt(r.get("wall_time_s"), 1),
-                r.get("steps", "-"),
-            ]
-        )
-    lines += _table(
-        [
-            "seed",
-            "outcome",
-            "correct",
-            "final phase",
-            "stop reason",
-            "yaw (deg)",
-            "handle side",
-            "yaw err (deg)",
-            "handle err (mm)",
-            "peak F (N)",
-            "sim (s)",
-            "wall (s)",
-            "steps",
-        ],
-        ep_rows,
-    )
+
+_EPISODE_COLUMNS = [
+    "seed",
+    "outcome",
+    "correct",
+    "final phase",
+    "stop reason",
+    "yaw (deg)",
+    "handle side",
+    "yaw err (deg)",
+    "handle err (mm)",
+    "peak F (N)",
+    "sim (s)",
+    "wall (s)",
+    "steps",
+]
+
+
+def _episode_row(r: Mapping[str, Any]) -> list[Any]:
+    sc = r.get("scenario") or {}
+    return [
+        r.get("seed"),
+        r.get("outcome"),
+        fmt(r.get("correct_outcome")),
+        r.get("final_phase") or "-",
+        r.get("stop_reason") or "-",
+        fmt(sc.get("door_yaw_deg"), 1),
+        sc.get("handle_side", "-"),
+        fmt(r.get("door_yaw_error_deg")),
+        fmt(r.get("handle_error_mm"), 1),
+        fmt(r.get("peak_tool_force_n"), 1),
+        fmt(r.get("sim_time_s"), 1),
+        fmt(r.get("wall_time_s"), 1),
+        r.get("steps", "-"),
+    ]
+
+
+def _episodes_section(records: list[Mapping[str, Any]]) -> list[str]:
+    """The first ``MAX_EPISODE_ROWS`` episodes as a table, and the crashes' last error lines."""
+    lines = ["## Episodes", ""]
+    lines += _table(_EPISODE_COLUMNS, [_episode_row(r) for r in records[:MAX_EPISODE_ROWS]])
     if len(records) > MAX_EPISODE_ROWS:
         lines += [f"({len(records) - MAX_EPISODE_ROWS} more episodes in results.json)", ""]
     crashed = [r for r in records if r.get("error")]
@@ -256,8 +282,4 @@ def results_markdown(results: Mapping[str, Any]) -> str:
             last = str(r["error"]).strip().splitlines()[-1]
             lines.append(f"- seed {r.get('seed')}: `{last}`")
         lines.append("")
-    files = results.get("files") or {}
-    if files:
-        lines += ["## Files", ""] + [f"- {k}: `{v}`" for k, v in files.items()] + [""]
-    lines += [f"Paper: {results['paper_setting']['reference']}.", ""]
-    return "\n".join(lines)
+    return lines
