@@ -641,12 +641,7 @@ def record_demos(
         FileExistsError: the dataset exists and ``overwrite`` is false.
         RuntimeError: every episode crashed (no dataset; ``report.json`` is written all the same).
     """
-    from tqdm import tqdm
-
     from eval.harness import atomic_write_json, to_jsonable
-    from hexdoor_env import fastpath
-    from hexdoor_env.versions import package_versions
-
     from train.action_noise import check_noise
 
     minari = _minari()
@@ -672,102 +667,29 @@ def record_demos(
         for s in seeds
     ]
     t0 = time.perf_counter()
-    records: list[dict[str, Any]] = []
     workers = min(workers, episodes)
-    bar = tqdm(total=episodes, desc=f"{policy} demos on {env_id}", unit="ep", disable=not progress)
-
-    def collect(rec: dict[str, Any]) -> None:
-        records.append(rec)
-        ok = sum(r.get("status") == "ok" for r in records)
-        bar.set_postfix_str(f"recorded {ok}/{len(records)}")
-        bar.update(1)
-
+    request = {
+        "env_id": env_id,
+        "suite": suite,
+        "policy": policy,
+        "seeds": seeds,
+        "workers": workers,
+        "max_steps": max_steps,
+        "env_kwargs": env_kwargs or {},
+        "action_noise": (float(action_noise), int(noise_hold)),
+    }
     try:
         with _datasets_root(root):
-            try:
-                if workers == 1:
-                    for job in jobs:
-                        collect(record_episode(job, policy_factory) if policy_factory else _record_job(job))
-                else:
-                    ctx = multiprocessing.get_context("spawn")
-                    with ctx.Pool(processes=workers, initializer=_worker_init) as pool:
-                        for rec in pool.imap_unordered(_record_job, jobs, chunksize=1):
-                            collect(rec)
-            finally:
-                bar.close()
-            records.sort(key=lambda r: int(r["seed"]))
+            records = _run_jobs(jobs, workers, policy_factory, f"{policy} demos on {env_id}", progress)
             ok = [r for r in records if r.get("status") == "ok"]
-            crashed = [r for r in records if r.get("status") != "ok"]
             commit, dirty = git_commit()
-            returns = [float(r["return"]) for r in ok]
-            hexdoor_meta: dict[str, Any] = {
-                "env_id": env_id,
-                "suite": suite,
-                "policy": policy,
-                "seeds": [r["seed"] for r in ok],
-                "crashed_seeds": [r["seed"] for r in crashed],
-                "max_episode_steps": max_steps,
-                "env_kwargs": _jsonable_kwargs(env_kwargs or {}),
-                "action_noise": {"std": float(action_noise), "hold_steps": int(noise_hold)},
-                "info_keys": None,
-                "termination_codes": {str(k or "none"): v for k, v in TERMINATION_CODES.items()},
-                "phase_codes": dict(PHASE_CODES),
-                "unknown_code": UNKNOWN_CODE,
-                "git_dirty": dirty,
-                "versions": package_versions(),
-                "control_backend": fastpath.backend(),
-                "return_mean": float(np.mean(returns)) if returns else None,
-            }
-            report: dict[str, Any] = {
-                "dataset_id": dataset_id,
-                "datasets_root": str(root),
-                "path": None,
-                "env_id": env_id,
-                "suite": suite,
-                "policy": policy,
-                "seeds": [seeds[0], seeds[-1]],
-                "episodes": episodes,
-                "workers": workers,
-                "max_steps": max_steps,
-                "recorded": len(ok),
-                "crashed": [r["seed"] for r in crashed],
-                "outcomes": dict(Counter(str(r.get("outcome")) for r in records).most_common()),
-                "total_steps": int(sum(int(r["steps"]) for r in ok)),
-                "size_bytes": None,
-                "ref_min_score": min(returns) if returns else None,
-                "ref_max_score": max(returns) if returns else None,
-                "code_permalink": commit,
-                "wall_time_s": None,
-                # data_path: the episode's temporary dataset, gone once combined
-                "records": [{k: v for k, v in r.items() if k != "data_path"} for r in records],
-            }
+            hexdoor_meta = _hexdoor_metadata(request, records, dirty)
+            report = _report(request, dataset_id, root, records, commit)
             if ok:
                 first = minari.MinariDataset(ok[0]["data_path"])
                 keys = sorted(next(iter(first.storage.get_episodes([0])))["infos"])
                 hexdoor_meta["info_keys"] = list(info_keys([k for k in keys if k.startswith("reward_")]))
-                metadata: dict[str, Any] = {
-                    "algorithm_name": "hexdoor expert (policies/expert.py: the force-sensing state machine "
-                    "of Chen, Gao & Pan 2017)"
-                    if policy == "expert"
-                    else f"hexdoor policy {policy}",
-                    "author": {author},
-                    "requirements": _requirements(),
-                    "description": _description(
-                        env_id,
-                        suite,
-                        policy,
-                        hexdoor_meta["seeds"],
-                        max_steps,
-                        hexdoor_meta["info_keys"],
-                        (float(action_noise), int(noise_hold)),
-                    ),
-                    "ref_min_score": float(min(returns)),
-                    "ref_max_score": float(max(returns)),
-                    "num_episodes_average_score": len(ok),
-                    "hexdoor": hexdoor_meta,
-                }
-                if commit:
-                    metadata["code_permalink"] = commit
+                metadata = _dataset_metadata(request, hexdoor_meta, ok, author, commit)
                 data_dir = _combine(ok, dataset_id, work_root / "combined", metadata)
                 final = _install(data_dir, root, dataset_id, overwrite)
                 report["path"] = str(final)
@@ -780,6 +702,144 @@ def record_demos(
     if not ok:
         raise RuntimeError(f"every episode crashed; no dataset written (see {final / REPORT_FILE})")
     return to_jsonable(report)
+
+
+def _run_jobs(
+    jobs: list[dict[str, Any]],
+    workers: int,
+    policy_factory: Callable[[], Any] | None,
+    desc: str,
+    progress: bool,
+) -> list[dict[str, Any]]:
+    """Record every job's episode (in this process or a ``spawn`` pool), in seed order, with a bar."""
+    from tqdm import tqdm
+
+    records: list[dict[str, Any]] = []
+    bar = tqdm(total=len(jobs), desc=desc, unit="ep", disable=not progress)
+
+    def collect(rec: dict[str, Any]) -> None:
+        records.append(rec)
+        ok = sum(r.get("status") == "ok" for r in records)
+        bar.set_postfix_str(f"recorded {ok}/{len(records)}")
+        bar.update(1)
+
+    try:
+        if workers == 1:
+            for job in jobs:
+                collect(record_episode(job, policy_factory) if policy_factory else _record_job(job))
+        else:
+            ctx = multiprocessing.get_context("spawn")
+            with ctx.Pool(processes=workers, initializer=_worker_init) as pool:
+                for rec in pool.imap_unordered(_record_job, jobs, chunksize=1):
+                    collect(rec)
+    finally:
+        bar.close()
+    return sorted(records, key=lambda r: int(r["seed"]))
+
+
+def _returns(records: Sequence[Mapping[str, Any]]) -> list[float]:
+    return [float(r["return"]) for r in records if r.get("status") == "ok"]
+
+
+def _hexdoor_metadata(
+    request: Mapping[str, Any], records: Sequence[Mapping[str, Any]], dirty: bool | None
+) -> dict[str, Any]:
+    """The dataset metadata's ``hexdoor`` entry (``info_keys`` filled in once an episode is read)."""
+    from hexdoor_env import fastpath
+    from hexdoor_env.versions import package_versions
+
+    returns = _returns(records)
+    std, hold = request["action_noise"]
+    return {
+        "env_id": request["env_id"],
+        "suite": request["suite"],
+        "policy": request["policy"],
+        "seeds": [r["seed"] for r in records if r.get("status") == "ok"],
+        "crashed_seeds": [r["seed"] for r in records if r.get("status") != "ok"],
+        "max_episode_steps": request["max_steps"],
+        "env_kwargs": _jsonable_kwargs(request["env_kwargs"]),
+        "action_noise": {"std": std, "hold_steps": hold},
+        "info_keys": None,
+        "termination_codes": {str(k or "none"): v for k, v in TERMINATION_CODES.items()},
+        "phase_codes": dict(PHASE_CODES),
+        "unknown_code": UNKNOWN_CODE,
+        "git_dirty": dirty,
+        "versions": package_versions(),
+        "control_backend": fastpath.backend(),
+        "return_mean": float(np.mean(returns)) if returns else None,
+    }
+
+
+def _report(
+    request: Mapping[str, Any],
+    dataset_id: str,
+    root: Path,
+    records: Sequence[Mapping[str, Any]],
+    commit: str | None,
+) -> dict[str, Any]:
+    """``report.json``'s content (``path``, ``size_bytes`` and ``wall_time_s`` filled in later)."""
+    ok = [r for r in records if r.get("status") == "ok"]
+    returns = _returns(records)
+    seeds = request["seeds"]
+    return {
+        "dataset_id": dataset_id,
+        "datasets_root": str(root),
+        "path": None,
+        "env_id": request["env_id"],
+        "suite": request["suite"],
+        "policy": request["policy"],
+        "seeds": [seeds[0], seeds[-1]],
+        "episodes": len(seeds),
+        "workers": request["workers"],
+        "max_steps": request["max_steps"],
+        "recorded": len(ok),
+        "crashed": [r["seed"] for r in records if r.get("status") != "ok"],
+        "outcomes": dict(Counter(str(r.get("outcome")) for r in records).most_common()),
+        "total_steps": int(sum(int(r["steps"]) for r in ok)),
+        "size_bytes": None,
+        "ref_min_score": min(returns) if returns else None,
+        "ref_max_score": max(returns) if returns else None,
+        "code_permalink": commit,
+        "wall_time_s": None,
+        # data_path: the episode's temporary dataset, gone once combined
+        "records": [{k: v for k, v in r.items() if k != "data_path"} for r in records],
+    }
+
+
+def _dataset_metadata(
+    request: Mapping[str, Any],
+    hexdoor_meta: dict[str, Any],
+    ok: Sequence[Mapping[str, Any]],
+    author: str,
+    commit: str | None,
+) -> dict[str, Any]:
+    """Minari's metadata of the combined dataset: both reference scores, the code, the description."""
+    policy = request["policy"]
+    returns = _returns(ok)
+    metadata: dict[str, Any] = {
+        "algorithm_name": "hexdoor expert (policies/expert.py: the force-sensing state machine "
+        "of Chen, Gao & Pan 2017)"
+        if policy == "expert"
+        else f"hexdoor policy {policy}",
+        "author": {author},
+        "requirements": _requirements(),
+        "description": _description(
+            request["env_id"],
+            request["suite"],
+            policy,
+            hexdoor_meta["seeds"],
+            request["max_steps"],
+            hexdoor_meta["info_keys"],
+            request["action_noise"],
+        ),
+        "ref_min_score": float(min(returns)),
+        "ref_max_score": float(max(returns)),
+        "num_episodes_average_score": len(ok),
+        "hexdoor": hexdoor_meta,
+    }
+    if commit:
+        metadata["code_permalink"] = commit
+    return metadata
 
 
 # ---------------------------------------------------------------------------
