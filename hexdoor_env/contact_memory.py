@@ -42,8 +42,8 @@ from hexdoor_env.phase_envs import (
     LOCATE_HANDLE_STEPS,
     HexDoorLocateDoorEnv,
     HexDoorLocateHandleEnv,
-    observed_tool_tip,
 )
+from hexdoor_env.touches import observed_tool_tip
 
 __all__ = [
     "CONTACT_SLOT",

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
@@ -31,17 +30,23 @@ from numpy.typing import NDArray
 
 from hexdoor_env import constants as C
 from hexdoor_env.door_env import (
-    OBSERVATION_SLICES,
     HexDoorEnv,
-    observed_rotation,
 )
-from hexdoor_env.geometry import DEFAULT_GEOMETRY, RobotGeometry
+from hexdoor_env.handle_pose import (
+    HandleFrame,
+    HandleIds,
+    TurningPoseTolerance,
+    handle_axis_y,
+    handle_frame,
+    handle_turning_pose,
+    handle_turning_tip,
+)
 from hexdoor_env.scenario import Scenario, ScenarioDistribution, paper_distribution, pinned_from_reset_options
-from hexdoor_env.scene import (
-    HANDLE_LEVER_LENGTH,
-    HANDLE_LEVER_RADIUS,
-    HANDLE_NECK_LENGTH,
-    HANDLE_NECK_RADIUS,
+from hexdoor_env.touches import (
+    TouchDetector,
+    angle_between_normals_deg,
+    fit_plane_normal,
+    observed_tool_tip,
 )
 
 __all__ = [
@@ -79,343 +84,9 @@ LOCATE_DOOR_STEPS = 4000
 # wall's robot-side face is the door plane x = 0, so a touch on it is as good as one on the leaf.
 _WALL_GEOMS = ("wall_left", "wall_right", "wall_header")
 _HANDLE_GEOMS = (C.HANDLE_LEVER_GEOM, C.HANDLE_NECK_GEOM, C.HANDLE_ROSE_GEOM)
-_Z_WORLD = np.array([0.0, 0.0, 1.0])
 
 #: Distances ``HexDoorLocateHandleEnv``'s ``reward_goal`` can shape with.
 GOAL_METRICS = ("pose", "lateral", "below")
-
-
-# ---------------------------------------------------------------------------
-# Handle-turning pose (the paper's point G): pure geometry on ground-truth positions
-# ---------------------------------------------------------------------------
-@dataclass(frozen=True)
-class HandleSizes:
-    """The lever handle's sizes the success predicate needs (m), the scene's constants by default.
-
-    Attributes:
-        neck_length: door face to the lever's axis.
-        neck_radius: the neck's radius.
-        lever_length: handle axis to the lever's end.
-        lever_radius: the lever's radius.
-    """
-
-    neck_length: float = HANDLE_NECK_LENGTH
-    neck_radius: float = HANDLE_NECK_RADIUS
-    lever_length: float = HANDLE_LEVER_LENGTH
-    lever_radius: float = HANDLE_LEVER_RADIUS
-
-    @classmethod
-    def of(cls, model: mujoco.MjModel) -> HandleSizes:
-        """The sizes of the handle compiled into ``model`` (``Scenario.handle_lever_length`` ...).
-
-        ``neck_length`` from the ``handle_axis`` site, ``neck_radius`` and ``lever_radius`` from
-        the capsules' radii, ``lever_length`` from the lever capsule's length (the handle axis to
-        the centre of its rounded end).
-        """
-        lever = model.geom(C.HANDLE_LEVER_GEOM).id
-        return cls(
-            neck_length=abs(float(model.site_pos[model.site(C.HANDLE_AXIS_SITE).id, 1])),
-            neck_radius=float(model.geom_size[model.geom(C.HANDLE_NECK_GEOM).id, 0]),
-            lever_length=2.0 * float(model.geom_size[lever, 1]),
-            lever_radius=float(model.geom_size[lever, 0]),
-        )
-
-
-@dataclass(frozen=True)
-class HandleFrame:
-    """The lever handle in the MuJoCo world (ground truth), as the success predicate needs it.
-
-    Attributes:
-        face_point: the handle's root on the door face (m).
-        axis_point: the handle axis at the lever's mid-plane (the ``handle_axis`` site, m).
-        out: unit vector from the door face towards the robot, along the neck.
-        lever: unit vector along the lever, from the axis to its free end.
-        up: unit vector normal to the lever in the door plane, upwards (tilts as the handle turns).
-        sizes: the handle's sizes; :func:`handle_frame` gives the model's (:meth:`HandleSizes.of`).
-    """
-
-    face_point: FloatArray
-    axis_point: FloatArray
-    out: FloatArray
-    lever: FloatArray
-    up: FloatArray
-    sizes: HandleSizes = HandleSizes()
-
-
-@dataclass(frozen=True)
-class HandleIds:
-    """Ids of the handle's elements in one compiled model (looked up once by name), and its sizes."""
-
-    body: int
-    axis_site: int
-    lever_geom: int
-    sizes: HandleSizes = HandleSizes()
-
-    @classmethod
-    def of(cls, model: mujoco.MjModel) -> HandleIds:
-        """Look the ids and the sizes up in ``model``."""
-        return cls(
-            body=model.body(C.HANDLE_BODY).id,
-            axis_site=model.site(C.HANDLE_AXIS_SITE).id,
-            lever_geom=model.geom(C.HANDLE_LEVER_GEOM).id,
-            sizes=HandleSizes.of(model),
-        )
-
-
-def handle_frame(model: mujoco.MjModel, data: mujoco.MjData, ids: HandleIds | None = None) -> HandleFrame:
-    """The :class:`HandleFrame` of the current (kinematics-updated) state."""
-    ids = ids or HandleIds.of(model)
-    face = data.xpos[ids.body].copy()
-    axis = data.site_xpos[ids.axis_site].copy()
-    lever_centre = data.geom_xpos[ids.lever_geom]
-    out = axis - face
-    out /= np.linalg.norm(out)
-    lever = lever_centre - axis
-    lever /= np.linalg.norm(lever)
-    # out x lever, written out: np.cross costs more than the rest of this function.
-    up = np.array(
-        [
-            out[1] * lever[2] - out[2] * lever[1],
-            out[2] * lever[0] - out[0] * lever[2],
-            out[0] * lever[1] - out[1] * lever[0],
-        ]
-    )
-    up /= np.linalg.norm(up)
-    if up @ _Z_WORLD < 0.0:
-        up = -up
-    return HandleFrame(
-        face_point=face,
-        axis_point=axis,
-        out=out,
-        lever=lever,
-        up=up,
-        sizes=ids.sizes,
-    )
-
-
-@dataclass(frozen=True)
-class TurningPoseTolerance:
-    """Tolerances of :func:`handle_turning_pose` (m, deg)."""
-
-    depth: float = 0.003  # m, vertical rod beyond the gap's nominal limits
-    height_below: float = 0.005  # m, horizontal rod pressed into / below the lever top
-    height_above: float = 0.003  # m, horizontal rod hovering above the lever top
-    lateral: float = 0.003  # m, rod against the neck
-    tilt_deg: float = 20.0  # deg, tool's vertical axis away from the lever's normal
-
-
-def handle_turning_pose(
-    tip: FloatArray,
-    tool_up: FloatArray,
-    frame: HandleFrame,
-    *,
-    geometry: RobotGeometry = DEFAULT_GEOMETRY,
-    tolerance: TurningPoseTolerance | None = None,
-) -> bool:
-    """Whether the tool sits in the handle-turning pose (point G of the paper).
-
-    All three must hold (the lever of :mod:`hexdoor_env.scene`: neck 60 mm long, lever
-    130 mm long, radii 12 and 11 mm; the tool rods' radius ``geometry.tool_rod_radius``):
-
-    1. the vertical rod is in the gap between the door and the lever: its axis, where it
-       crosses the lever's height, is ``r`` to ``neck - r_lever - r`` in front of the door
-       face (10-39 mm);
-    2. the horizontal rod lies on the lever: the rod's axis at the vertical rod crosses the
-       lever between the neck (``r_neck + r`` from the handle axis) and ``r`` short of the
-       lever's end, ``r_lever + r`` above the lever's axis (21 mm) within the tolerance;
-    3. the tool is upright relative to the lever (``tilt_deg``).
-
-    Args:
-        tip: tool tip (bottom of the vertical rod) in the world (m).
-        tool_up: the tool's vertical axis in the world (unit vector, pointing up the rod).
-        frame: the handle, from :func:`handle_frame`.
-        geometry: the robot (tool rod radius and drop).
-        tolerance: the tolerances (default :class:`TurningPoseTolerance`).
-
-    Returns:
-        True in the turning pose.
-    """
-    tol = tolerance or TurningPoseTolerance()
-    r = geometry.tool_rod_radius
-    tip = np.asarray(tip, dtype=np.float64)
-    tool_up = np.asarray(tool_up, dtype=np.float64)
-    rod_top = tip + geometry.tool_drop * tool_up  # horizontal rod's axis above the vertical rod
-    rel = rod_top - frame.axis_point
-    along = float(rel @ frame.lever)
-    height = float(rel @ frame.up)
-    size = frame.sizes
-    rest = size.lever_radius + r
-    at_lever_height = rod_top - rest * tool_up
-    depth = float((at_lever_height - frame.face_point) @ frame.out)
-    upright = float(tool_up @ frame.up) >= math.cos(math.radians(tol.tilt_deg))
-    in_gap = r - tol.depth <= depth <= size.neck_length - size.lever_radius - r + tol.depth
-    on_lever = size.neck_radius + r - tol.lateral <= along <= size.lever_length - r
-    resting = rest - tol.height_below <= height <= rest + tol.height_above
-    return bool(upright and in_gap and on_lever and resting)
-
-
-#: Where :func:`handle_turning_tip` puts the goal: the rod this far along the lever from the
-#: handle axis (the expert ends at ~70 mm: neck contact + 50 mm back-off).
-GOAL_ALONG_LEVER = 0.07  # m
-
-
-def handle_turning_tip(frame: HandleFrame, geometry: RobotGeometry = DEFAULT_GEOMETRY) -> FloatArray:
-    """The tool-tip position of the nominal turning pose (world, m): the shaping reward's goal.
-
-    The vertical rod in the middle of the door-lever gap, the horizontal rod resting on the
-    lever ``GOAL_ALONG_LEVER`` from the handle axis, the tool upright.
-    """
-    r = geometry.tool_rod_radius
-    size = frame.sizes
-    depth = 0.5 * (r + size.neck_length - size.lever_radius - r)
-    rod_top = (
-        frame.face_point
-        + depth * frame.out
-        + GOAL_ALONG_LEVER * frame.lever
-        + (size.lever_radius + r) * frame.up
-    )
-    return rod_top - geometry.tool_drop * frame.up
-
-
-def handle_axis_y(scenario: Scenario) -> float:
-    """World ``y`` of the handle axis of a closed door (m): ``+-(door_width / 2 - handle_backset)``.
-
-    ``handle_side`` is as the robot facing the door sees it: right = world ``-y``.
-    """
-    sign = -1.0 if scenario.handle_side == "right" else 1.0
-    return sign * (scenario.door_width / 2.0 - scenario.handle_backset)
-
-
-# ---------------------------------------------------------------------------
-# Touches and the door plane (observation only)
-# ---------------------------------------------------------------------------
-class TouchDetector:
-    """Force-pulse touch events from the observation stream (what the robot itself can compute).
-
-    The expert's pulse rule (``policies/expert.py``, ``_guarded``) applied to the observed
-    contact force ``|F|`` (the first three components of ``ft_wrench``), all the time rather
-    than only during guarded moves, and therefore also gated on the gait:
-
-    * all six feet down for at least ``settle_steps`` steps: one step above ``force`` is a
-      touch (a latched door gives ~1 mm and then stops hard: react at the first step);
-    * feet down for fewer steps (a landing jolts the tool): ``|F|`` above ``force`` for
-      ``confirm_steps`` consecutive steps, or one step above ``strong_factor * force``;
-    * a tripod in the air: the swing shakes the tool sideways and up and down (``|F|`` up
-      to 28 N measured in free air, 99 % below 12 N, against 2.5 N with all feet down; the
-      backward component ``F_z`` only 3 steps in 3652 above 6 N), so the backward component
-      of a forward touch, ``F_z``, must exceed ``force`` for ``confirm_steps`` steps (the
-      expert's rule), or ``|F|`` exceed ``swing_force``.
-
-    The event ends when ``|F|`` stays below ``release`` for ``confirm_steps`` steps with the
-    feet down; only then, and not within ``refractory_steps`` of its start (a tool that just
-    tapped a surface bounces and taps again: the same touch), can a new one start.
-
-    Args:
-        force: N, the pulse threshold.
-        release: N, the level that ends an event (hysteresis).
-        confirm_steps: steps the force must stay above (below) the threshold when not settled.
-        settle_steps: steps with all feet down after which a single step above ``force`` counts.
-        strong_factor: a single step above this multiple of ``force``, feet down, is a touch.
-        swing_force: N, a pulse that counts while a tripod is in the air.
-        refractory_steps: steps after a touch's start in which no new touch starts (as the
-            env's own touch cooldown, 15 steps = 0.3 s).
-    """
-
-    def __init__(
-        self,
-        force: float = 6.0,
-        release: float = 3.0,
-        confirm_steps: int = 2,
-        settle_steps: int = 4,
-        strong_factor: float = 2.5,
-        swing_force: float = 40.0,
-        refractory_steps: int = 15,
-    ) -> None:
-        if not 0.0 < release < force:
-            raise ValueError(f"need 0 < release ({release!r}) < force ({force!r}) (N)")
-        if confirm_steps < 1 or settle_steps < 1 or strong_factor < 1.0:
-            raise ValueError("need confirm_steps >= 1, settle_steps >= 1 and strong_factor >= 1")
-        self.force, self.release = float(force), float(release)
-        self.confirm_steps, self.settle_steps = int(confirm_steps), int(settle_steps)
-        self.strong = float(strong_factor) * self.force
-        self.swing_force = float(swing_force)
-        self.refractory_steps = int(refractory_steps)
-        self.reset()
-
-    def reset(self) -> None:
-        """Forget the past (a new episode)."""
-        self.active = False
-        self._above = 0
-        self._below = 0
-        self._feet_down = 0
-        self._since_touch = 10**9
-
-    def update(self, obs: FloatArray) -> bool:
-        """Feed one observation; True when a new touch event is confirmed at this step."""
-        feet_down = bool(obs[OBSERVATION_SLICES["gait_phase"]][0] > 0.5)
-        self._feet_down = self._feet_down + 1 if feet_down else 0
-        wrench = obs[OBSERVATION_SLICES["ft_wrench"]]
-        force = float(np.linalg.norm(wrench[:3]))
-        self._since_touch += 1
-        if self.active:
-            if feet_down:  # a swinging tripod's shake says nothing about the contact
-                self._below = self._below + 1 if force < self.release else 0
-                if self._below >= self.confirm_steps:
-                    self.active, self._above = False, 0
-            return False
-        # While a tripod swings, only the backward push of a forward touch counts as a pulse.
-        pulse = force > self.force if feet_down else float(wrench[2]) > self.force
-        self._above = self._above + 1 if pulse else 0
-        if not feet_down:
-            touched = self._above >= self.confirm_steps or force > self.swing_force
-        elif self._feet_down >= self.settle_steps:
-            touched = self._above >= 1
-        else:
-            touched = self._above >= self.confirm_steps or force > self.strong
-        touched = touched and self._since_touch >= self.refractory_steps
-        if touched:
-            self.active, self._below, self._since_touch = True, 0, 0
-        return touched
-
-
-def observed_tool_tip(obs: FloatArray, geometry: RobotGeometry = DEFAULT_GEOMETRY) -> FloatArray:
-    """Tool tip Q in the odometry GCS from the observation's body pose (the robot knows its tool)."""
-    rot = observed_rotation(obs)
-    position = obs[OBSERVATION_SLICES["body_position"]]
-    return np.asarray(position + rot @ geometry.tool_tip_rcs, dtype=np.float64)
-
-
-def fit_plane_normal(points: FloatArray, min_spread: float = 0.01) -> FloatArray | None:
-    """Unit normal of the plane through touch points (GCS), pointing at the robot (``+Z``).
-
-    Three points give Eq. (9)'s cross product; more give the least-squares plane (the
-    smallest principal axis of the centred points, which is the same plane for three).
-
-    Args:
-        points: shape (k, 3), k >= 3.
-        min_spread: m; if the points lie within this of a line (second principal
-            spread), the plane is undetermined.
-
-    Returns:
-        The normal, or None when fewer than three points or the points are (nearly) collinear.
-    """
-    pts = np.asarray(points, dtype=np.float64)
-    if pts.ndim != 2 or pts.shape[0] < 3 or pts.shape[1] != 3:
-        return None
-    centred = pts - pts.mean(axis=0)
-    _, spread, vt = np.linalg.svd(centred, full_matrices=False)
-    if spread[1] / math.sqrt(pts.shape[0]) < min_spread:
-        return None
-    normal = np.asarray(vt[2], dtype=np.float64)
-    if normal[2] < 0.0:  # the normal pointing at the robot (RCS Z is back)
-        normal = -normal
-    return normal / np.linalg.norm(normal)
-
-
-def _angle_deg(a: FloatArray, b: FloatArray) -> float:
-    """Angle between two unsigned plane normals (deg)."""
-    cos = abs(float(a @ b)) / (float(np.linalg.norm(a)) * float(np.linalg.norm(b)))
-    return math.degrees(math.acos(min(1.0, cos)))
 
 
 def _contacts_between(data: mujoco.MjData, mask_a: NDArray[np.bool_], mask_b: NDArray[np.bool_]) -> bool:
@@ -959,7 +630,7 @@ class HexDoorLocateDoorEnv(_PhaseEnv):
             self._estimate_error = math.inf
             return False
         truth = self.ground_truth()["door_normal_start"]
-        self._estimate_error = _angle_deg(self._estimate, truth)
+        self._estimate_error = angle_between_normals_deg(self._estimate, truth)
         return self._estimate_error <= self.success_angle_deg
 
     def _touch_info(self, *, event_on_door: bool) -> dict[str, Any]:

@@ -195,7 +195,7 @@ def test_a_geometry_rule_draws_its_own_call_without_moving_the_other_fields() ->
 # -- the phase env and the expert follow the handle -----------------------------------
 def test_the_phase_env_reads_the_handle_from_the_model() -> None:
     from eval.stats import handle_lateral_offset
-    from hexdoor_env.phase_envs import HandleIds, handle_axis_y
+    from hexdoor_env.handle_pose import HandleIds, handle_axis_y
 
     ids = HandleIds.of(build_scene(**HANDLE_ENDS[1])).sizes
     assert (ids.neck_length, ids.neck_radius, ids.lever_length, ids.lever_radius) == pytest.approx(

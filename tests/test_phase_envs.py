@@ -12,22 +12,17 @@ import pytest
 import hexdoor_env  # noqa: F401  (registers HexDoor-v0)
 from hexdoor_env import frames
 from hexdoor_env.door_env import OBSERVATION_SIZE
+from hexdoor_env.handle_pose import HandleFrame, handle_axis_y, handle_turning_pose, handle_turning_tip
 from hexdoor_env.phase_envs import (
     LOCATE_DOOR_ID,
     LOCATE_DOOR_STEPS,
     LOCATE_HANDLE_ID,
     LOCATE_HANDLE_STEPS,
-    HandleFrame,
     HexDoorLocateDoorEnv,
     HexDoorLocateHandleEnv,
-    TouchDetector,
-    fit_plane_normal,
-    handle_axis_y,
-    handle_turning_pose,
-    handle_turning_tip,
-    observed_tool_tip,
     register_phase_envs,
 )
+from hexdoor_env.touches import TouchDetector, fit_plane_normal, observed_tool_tip
 from hexdoor_env.scenario import Scenario
 from hexdoor_env.scene import HANDLE_NECK_LENGTH
 
