@@ -63,7 +63,8 @@ from hexdoor_env.guarded_moves import (
     SearchMemory,
     allowed_distance,
 )
-from policies.expert import ExpertPolicy, Script, _Stop
+from policies.expert import ExpertPolicy
+from policies.expert_motion import SafeStop, Script
 
 __all__ = ["GuardedHybridPolicy", "searcher_settings"]
 
@@ -168,7 +169,7 @@ class GuardedHybridPolicy(ExpertPolicy):
                 lever = yield from self._onto_the_lever(moves, memory, side, neck, lever, right)
                 self._handle_found(side, face, neck, lever, right, up)
                 return
-        raise _Stop("handle_not_found")
+        raise SafeStop("handle_not_found")
 
     def _onto_the_lever(
         self,
@@ -185,7 +186,7 @@ class GuardedHybridPolicy(ExpertPolicy):
         when it is at least :data:`LEVER_OFFSET_MIN` along the lever from ``neck``).
 
         Raises:
-            _Stop: ``handle_not_found`` if neither the drop at the new place nor one back at the
+            SafeStop: ``handle_not_found`` if neither the drop at the new place nor one back at the
                 old place meets the lever.
         """
         along = float((neck - lever) @ (side * right))  # the lever runs against the sweep
@@ -204,7 +205,7 @@ class GuardedHybridPolicy(ExpertPolicy):
             if drop.outcome == "pulse":
                 return drop.contact_position
             lift = max(drop.travelled, ARRIVE_TOLERANCE)  # back up to the height it slid at
-        raise _Stop("handle_not_found")
+        raise SafeStop("handle_not_found")
 
     def _guarded_move(self, moves: GuardedMoveController, memory: SearchMemory, move: GuardedMove) -> Script:
         """One move (direction in the search frame) as the guarded env runs it, cut at its search box."""

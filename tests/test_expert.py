@@ -430,7 +430,7 @@ def test_a_handle_near_the_lowest_accepted_height_is_found_and_opened() -> None:
 def test_the_end_stop_is_believed_only_after_a_lever_like_arc(
     turned: float, forces: list[float] | None, reason: str | None
 ) -> None:
-    from policies.expert import _Stop
+    from policies.expert_motion import SafeStop
 
     expert = ExpertPolicy()
     n = 40
@@ -440,7 +440,7 @@ def test_the_end_stop_is_believed_only_after_a_lever_like_arc(
         expert._confirm_turn(turned, arc)
         assert expert.estimates["turn_spring_force"] > 20.0
     else:
-        with pytest.raises(_Stop) as stop:
+        with pytest.raises(SafeStop) as stop:
             expert._confirm_turn(turned, arc)
         assert stop.value.reason == reason
 
