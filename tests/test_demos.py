@@ -31,7 +31,7 @@ def _check_prefix(episode, rollout, steps: int) -> None:
 def test_dataset_is_the_direct_rollout_bit_for_bit(tmp_path, monkeypatch, rollouts):
     import minari
 
-    from train.demos import PHASE_CODES, info_keys
+    from train.demo_infos import PHASE_CODES, info_keys
 
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
     report = record_tiny(None)
