@@ -23,7 +23,7 @@ FloatArray = NDArray[np.float64]
 class TouchDetector:
     """Force-pulse touch events from the observation stream (what the robot itself can compute).
 
-    The expert's pulse rule (``policies/expert.py``, ``_guarded``) applied to the observed
+    The expert's pulse rule (``policies/expert_motion.py``, ``_guarded``) applied to the observed
     contact force ``|F|`` (the first three components of ``ft_wrench``), all the time rather
     than only during guarded moves, and therefore also gated on the gait:
 
