@@ -146,8 +146,9 @@ class ExpertParams:
     walk_speed: float = 0.08  # m/s through the doorway, pushing the leaf
     walk_tool_clearance: float = 0.03  # m, tool tip above the lever top while walking through
     # m, the most the body rises above its start height for the walk-through; over it the tool's
-    # clearance above the lever shrinks instead.
-    max_walk_lift: float = 0.125
+    # clearance above the lever shrinks instead (a trade between the legs' reach and the rod
+    # riding on the lever: docs/expert_parameters.md).
+    max_walk_lift: float = 0.13
     # m, Eq. (20) with an inset: the robot's handle-side edge ends this far beyond the handle,
     # towards the leaf's free edge, and the hinge side gets as much more room.
     walk_inset: float = 0.03

@@ -593,14 +593,23 @@ def test_a_locked_doors_push_stops_before_the_rod_slips_off_the_lever() -> None:
 
 
 @pytest.mark.integration
-def test_a_walk_over_a_high_handle_keeps_the_legs_in_reach() -> None:
-    # Suite `envelope`, seed 69: a 1.052 m handle, whose lever the walk-through would clear at a
-    # rise of 0.135 m.  At that rise one chain of leg 1 stayed at the end of its stroke, the body
-    # could not advance and a landing tripod jolted the tool to 256 N (force_limit); capped at
-    # max_walk_lift the walk goes through.
+@pytest.mark.parametrize(
+    "seed",
+    [
+        # A 1.052 m handle, whose lever the walk-through would clear at a rise of 0.135 m.  At
+        # that rise one chain of leg 1 stayed at the end of its stroke, the body could not
+        # advance and a landing tripod jolted the tool to 256 N (force_limit).
+        69,
+        # A 1.067 m handle (0.154 m wanted).  At a cap of 0.125 m the rod, 6 mm above the lever,
+        # pressed the swinging leaf's lever down onto its stop (250.6 N, force_limit).
+        56,
+    ],
+)
+def test_a_walk_over_a_high_handle_keeps_the_legs_in_reach_and_the_rod_clear(seed: int) -> None:
+    # Suite `envelope`: the walk-through's rise is capped at max_walk_lift, between the two.
     from eval.harness import run_episode
 
-    record = run_episode("expert", "envelope", 69)
+    record = run_episode("expert", "envelope", seed)
     assert record["estimates"]["walk_lift_wanted"] > ExpertParams().max_walk_lift
     assert record["is_success"], record["termination"]
     assert record["peak_tool_force_n"] < 200.0
