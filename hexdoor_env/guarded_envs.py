@@ -30,6 +30,17 @@ from numpy.typing import NDArray
 
 from hexdoor_env.door_env import OBSERVATION_SIZE, OBSERVATION_SLICES
 from hexdoor_env.geometry import DEFAULT_GEOMETRY
+from hexdoor_env.guarded_actions import (
+    DIRECTION_NAMES,
+    DIRECTIONS,
+    DISTANCES,
+    MAX_SPEED,
+    MIN_DISTANCE,
+    MIN_SPEED,
+    SPEEDS,
+    TOUCH_DIRECTIONS,
+    decode_action,
+)
 from hexdoor_env.guarded_moves import (
     ARRIVE_TOLERANCE,
     MOVE_OUTCOMES,
@@ -39,6 +50,13 @@ from hexdoor_env.guarded_moves import (
     MoveResult,
     SearchMemory,
     allowed_distance,
+)
+from hexdoor_env.guarded_starts import (
+    EASY_HANDLE_DISTANCE,
+    START_STAGES,
+    StartStages,
+    checked_distance_range,
+    own_start_probs,
 )
 from hexdoor_env.phase_envs import (
     LOCATE_DOOR_STEPS,
@@ -73,21 +91,6 @@ GUARDED_LOCATE_DOOR_ID = "HexDoorLocateDoorGuarded-v0"
 #: Decisions per episode before truncation (the simulated-time horizon is the inner env's).
 MAX_DECISIONS = 60
 
-#: The six move directions of the discrete action, in the odometry frame (the robot's frame
-#: at the episode's start, the paper's GCS = RCS at O: X right, Y up, Z back).
-DIRECTION_NAMES = ("right", "left", "up", "down", "forward", "back")
-DIRECTIONS = np.array(
-    [[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [0.0, 0.0, 1.0]]
-)
-#: m, the discrete action's distances: a ladder from the gap back-off (1-2 cm) to a sweep across
-#: a wide door (1.6 m), each about twice the one before.
-DISTANCES = (0.01, 0.02, 0.05, 0.1, 0.2, 0.4, 0.8, 1.6)
-#: m/s, the discrete action's speeds: the expert's ``touch_speed`` for the moves that press into what they
-#: meet (forward, down: docs/learning.md#the-envs), its ``search_speed`` for the others (sweeps, moves away).
-SPEEDS = (0.03, 0.08)
-#: Directions of the discrete action that move at the touch speed (the others at the search speed).
-TOUCH_DIRECTIONS = ("down", "forward")
-
 #: m, the search box of each task: the body's position relative to its start, per odometry axis
 #: (x_low, x_high, y_low, y_high, z_low, z_high).  A move is cut where it would leave the box.
 #: ``locate_handle``: sideways past the farthest handle the env places (1.5 m) with a margin,
@@ -100,28 +103,8 @@ SEARCH_BOXES: dict[str, tuple[float, float, float, float, float, float]] = {
     "locate_door": (-0.6, 0.6, -0.3, 0.3, -1.6, 0.4),
 }
 
-#: m, the sweep away from the handle of a reversal start (``easy_reversal``), one drawn per episode.
-_REVERSAL_DISTANCES = (0.4, 0.8, 1.6)
-#: m, the first sweep of a spiral start (``easy_spiral``), drawn among those that stop short of
-#: the handle by ``_SPIRAL_MARGIN``; the second sweep goes twice as far the other way.
-_SPIRAL_DISTANCES = (0.4, 0.8)
-_SPIRAL_MARGIN = 0.1
-#: m, handle distance from the tool of an easy start (:meth:`GuardedMoveEnv.set_easy_start_prob`).
-EASY_HANDLE_DISTANCE = (0.2, 0.6)
-#: The start stages of a training curriculum (:meth:`GuardedMoveEnv.set_start_stage_probs`),
-#: nearest the goal first: the moves the env runs before the first decision, with the handle
-#: ``stage_handle_distance`` away (default ``EASY_HANDLE_DISTANCE``), except in ``own`` (the
-#: task's own start and handle distance).
-#: ``at_neck``: touch the door, back 2 cm into the gap, sweep toward the handle until the neck
-#: pushes back; ``in_gap``: touch, back 2 cm (the easy start); ``touched``: touch only;
-#: ``own_near``: no move, the handle near; ``own``: the task's own start.
-START_STAGES = ("at_neck", "in_gap", "touched", "own_near", "own")
 
-_MIN_DISTANCE = 0.005  # m, shortest move of the continuous action
-_MIN_SPEED, _MAX_SPEED = 0.02, 0.10  # m/s, speeds of the continuous action (0.10: a full-scale action)
-
-
-class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
+class GuardedMoveEnv(StartStages, gym.Env[FloatArray, Any], EzPickle):
     r"""A 50 Hz hexdoor phase env driven by guarded moves: tens of decisions per search.
 
     ## Description
@@ -243,12 +226,6 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
     _done: bool
     _last_info: dict[str, Any]
     _sums: dict[str, float]
-    _start_stage: str = "own"
-    _easy_reversal: bool = False
-    _reversal_distance: float = 0.4
-    _easy_spiral: bool = False
-    _spiral_draw: float = 0.0
-    _reset_info: Mapping[str, Any] = {}
 
     def __init__(
         self,
@@ -310,8 +287,8 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
             raise ValueError(f"guard_force={guard_force!r} N must be > touch_force ({touch_force!r} N)")
         if not (math.isfinite(press_limit) and press_limit > guard_force):
             raise ValueError(f"press_limit={press_limit!r} N must be > guard_force ({guard_force!r} N)")
-        if not (math.isfinite(max_distance) and _MIN_DISTANCE < max_distance <= 3.0):
-            raise ValueError(f"max_distance={max_distance!r} m must be in ({_MIN_DISTANCE}, 3.0] m")
+        if not (math.isfinite(max_distance) and MIN_DISTANCE < max_distance <= 3.0):
+            raise ValueError(f"max_distance={max_distance!r} m must be in ({MIN_DISTANCE}, 3.0] m")
         self.search_box = _checked_box(task, search_box)
         if not (math.isfinite(easy_reversal) and 0.0 <= easy_reversal <= 1.0):
             raise ValueError(f"easy_reversal={easy_reversal!r} must be in [0, 1]")
@@ -320,7 +297,7 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
             top = 1.0 - self.easy_reversal
             raise ValueError(f"easy_spiral={easy_spiral!r} must be in [0, 1 - easy_reversal] = [0, {top:g}]")
         self.easy_spiral = float(easy_spiral)
-        self.stage_handle_distance = _checked_distance_range(stage_handle_distance)
+        self.stage_handle_distance = checked_distance_range(stage_handle_distance)
         horizon = default_horizon if horizon_steps is None else int(horizon_steps)
         if horizon < 1:
             raise ValueError(f"horizon_steps={horizon_steps!r} must be >= 1")
@@ -341,7 +318,7 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
         self.w_time = float(w_time)
         self.horizon_steps = horizon
         self.expert_start_phase = self.inner.expert_start_phase
-        self.start_stage_probs = _own_start_probs()
+        self.start_stage_probs = own_start_probs()
         if action_mode == "discrete":
             self.action_space: spaces.Space[Any] = spaces.MultiDiscrete([len(DIRECTIONS), len(DISTANCES)])
         else:
@@ -400,72 +377,12 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
         )
         if self._done:  # an easy start's approach ended the episode (a fall, ...): the task's own start
             probs = self.start_stage_probs
-            self.start_stage_probs = _own_start_probs()
+            self.start_stage_probs = own_start_probs()
             try:
                 return self.reset(seed=seed, options=options)
             finally:
                 self.start_stage_probs = probs
         return self._observation(), info
-
-    def set_easy_start_prob(self, prob: float) -> None:
-        """Start a share ``prob`` of the next episodes in an easy state (a training curriculum).
-
-        ``locate_handle`` only.  An easy start puts the handle ``EASY_HANDLE_DISTANCE`` away
-        (0.2-0.6 m) and, before the first decision, runs two moves for the policy: forward until
-        the door is touched, then 2 cm back into the door-lever gap (they are in the
-        observation's move and contact history and in the episode's time).  One sweep the
-        right way and one drop then take the turning pose.  A share ``easy_reversal`` (the
-        constructor's) of them then sweeps 0.4, 0.8 or 1.6 m *away* from the handle, so that the
-        policy also starts where a search that chose the wrong side must turn back
-        (``info["easy_reversal"]``).  It changes the start state only,
-        never the physics, the rewards or success; ``info["easy_start"]`` says which start an
-        episode had.  Evaluation uses 0 (the default): the task's own start.
-        """
-        if not (math.isfinite(prob) and 0.0 <= prob <= 1.0):
-            raise ValueError(f"easy start probability {prob!r} must be in [0, 1]")
-        probs = [0.0] * len(START_STAGES)
-        probs[START_STAGES.index("in_gap")] = float(prob)
-        probs[START_STAGES.index("own")] = 1.0 - float(prob)
-        self.set_start_stage_probs(probs)
-
-    @property
-    def _easy_start(self) -> bool:
-        """Whether this episode started at a stage other than the task's own."""
-        return self._start_stage != "own"
-
-    @property
-    def easy_start_prob(self) -> float:
-        """The share of starts that are not the task's own (:meth:`set_start_stage_probs`)."""
-        return 1.0 - float(self.start_stage_probs[-1])
-
-    def set_start_stage_probs(self, probs: Any) -> None:
-        """Draw the next episodes' starts from ``START_STAGES`` with these probabilities (training).
-
-        ``locate_handle`` only.  A stage other than ``own`` puts the handle
-        ``stage_handle_distance`` away (the constructor's, default ``EASY_HANDLE_DISTANCE``:
-        0.2-0.6 m; run 17 of ``docs/learning.md`` used the task's own range, 0.2-1.5 m) and
-        runs that stage's moves before the first decision
-        (``START_STAGES``); each stage is one decision farther from the goal than the one before,
-        so that a reverse curriculum (``train/curriculum.py``, ``staged``) can add one decision at a
-        time.  The moves are in the observation's move and contact history and in the episode's
-        time; the physics, the rewards and success never change.  ``info["start_stage"]`` is the
-        stage's index.  Evaluation uses the default, all ``own``.
-
-        Raises:
-            ValueError: another task, or not ``len(START_STAGES)`` finite non-negative numbers
-                summing to 1.
-        """
-        if self.task != "locate_handle":
-            raise ValueError(f"easy starts exist for task 'locate_handle' only, not {self.task!r}")
-        p = np.asarray(probs, dtype=np.float64)
-        if p.shape != (len(START_STAGES),) or not np.all(np.isfinite(p)) or np.any(p < 0.0):
-            raise ValueError(
-                f"start stage probabilities {np.asarray(probs).tolist()} must be {len(START_STAGES)} "
-                f"finite numbers >= 0, one per stage {START_STAGES}"
-            )
-        if abs(float(p.sum()) - 1.0) > 1e-6:
-            raise ValueError(f"start stage probabilities {p.tolist()} sum to {p.sum():g}, not 1")
-        self.start_stage_probs = p / p.sum()
 
     def step(self, action: Any) -> tuple[FloatArray, float, bool, bool, dict[str, Any]]:
         """Run one guarded move (see the class docstring)."""
@@ -551,83 +468,6 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
         logit_perm[right], logit_perm[left] = left, right
         return {"obs_perm": perm, "obs_sign": sign, "logit_perm": logit_perm}
 
-    def _inner_reset(
-        self, seed: int | None, options: Mapping[str, Any] | None
-    ) -> tuple[FloatArray, dict[str, Any]]:
-        """The inner reset; the handle ``stage_handle_distance`` away for a start stage but ``own``."""
-        # Drawn every episode, used or not: common random numbers.
-        draw, reversal, ladder = (float(v) for v in self.np_random.random(3))
-        cumulative = np.cumsum(self.start_stage_probs)
-        stage = min(int(np.searchsorted(cumulative, draw, side="right")), len(START_STAGES) - 1)
-        self._start_stage = START_STAGES[stage] if self.task == "locate_handle" else "own"
-        in_gap = self._start_stage == "in_gap"
-        self._easy_reversal = in_gap and reversal < self.easy_reversal
-        self._reversal_distance = _REVERSAL_DISTANCES[min(int(ladder * 3), 2)]
-        self._easy_spiral = in_gap and self.easy_reversal <= reversal < self.easy_reversal + self.easy_spiral
-        self._spiral_draw = ladder
-        if not self._easy_start:
-            return self.inner.reset(seed=seed, options=options)
-        inner = self.inner
-        assert isinstance(inner, HexDoorLocateHandleEnv)
-        saved = inner.handle_distance
-        inner.handle_distance = self.stage_handle_distance
-        try:
-            return inner.reset(seed=seed, options=options)
-        finally:
-            inner.handle_distance = saved
-
-    def _easy_approach(self) -> None:
-        """A start stage's moves before the first decision (``START_STAGES``).
-
-        An ``in_gap`` start needs both the touch and the 2 cm back-off: a sweep that starts at the
-        touch (the tool lightly against the door) ends at once on the door's friction or its drop
-        misses the lever (8 of 8 such seeds measured), so that stage leaves the back-off to the
-        policy (``touched``) rather than skipping it.
-        """
-        stage = START_STAGES.index(self._start_stage)
-        forward = GuardedMove(DIRECTIONS[4].copy(), 0.2, SPEEDS[0])
-        back = GuardedMove(DIRECTIONS[5].copy(), 0.02, SPEEDS[1])
-        moves = [forward, back][: max(0, 3 - stage)]
-        # The handle is on the robot's left for a positive offset (phase env's info).
-        toward = 1 if float(self._reset_info.get("handle_offset", 0.0)) > 0.0 else 0  # left / right
-        if self._start_stage == "at_neck":
-            moves.append(GuardedMove(DIRECTIONS[toward].copy(), DISTANCES[-1], SPEEDS[1]))
-        if self._easy_reversal:
-            moves.append(GuardedMove(DIRECTIONS[1 - toward].copy(), self._reversal_distance, SPEEDS[1]))
-        moves += self._spiral_moves(toward)
-        # The horizon counts from the first decision: the approach never uses it up.
-        horizon, self.horizon_steps = self.horizon_steps, 2**62
-        try:
-            for move in moves:
-                if self._done:
-                    return
-                self._run(move)
-        finally:
-            self.horizon_steps = horizon
-
-    def _spiral_moves(self, toward: int) -> list[GuardedMove]:
-        """A spiral start's two sweeps: d one way, 2d the other, both short of the handle.
-
-        The first way is toward or away from the handle alike (``_spiral_draw`` below or above
-        one half), so that, as after the policy's own two sweeps, the handle lies beyond d on
-        either side of the start.  None where no d of ``_SPIRAL_DISTANCES`` stops short of
-        the handle; the episode is then not marked a spiral start (``info["easy_spiral"]``).
-        """
-        if not self._easy_spiral:
-            return []
-        distance = abs(float(self._reset_info.get("handle_offset", 0.0)))
-        fits = [d for d in _SPIRAL_DISTANCES if d <= distance - _SPIRAL_MARGIN]
-        if not fits:
-            self._easy_spiral = False
-            return []
-        draw = self._spiral_draw
-        first = toward if draw < 0.5 else 1 - toward
-        d = fits[min(int((2.0 * draw) % 1.0 * len(fits)), len(fits) - 1)]
-        return [
-            GuardedMove(DIRECTIONS[first].copy(), d, SPEEDS[1]),
-            GuardedMove(DIRECTIONS[1 - first].copy(), 2.0 * d, SPEEDS[1]),
-        ]
-
     # ------------------------------------------------------------------
     # The move
     # ------------------------------------------------------------------
@@ -637,8 +477,8 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
             raise ValueError(f"direction {np.asarray(direction).tolist()} must be a finite non-zero 3-vector")
         if not (math.isfinite(distance) and 0.0 < distance <= self.max_distance):
             raise ValueError(f"distance={distance!r} m must be in (0, {self.max_distance:g}] m")
-        if not (math.isfinite(speed) and _MIN_SPEED <= speed <= _MAX_SPEED):
-            raise ValueError(f"speed={speed!r} m/s must be in [{_MIN_SPEED:g}, {_MAX_SPEED:g}] m/s")
+        if not (math.isfinite(speed) and MIN_SPEED <= speed <= MAX_SPEED):
+            raise ValueError(f"speed={speed!r} m/s must be in [{MIN_SPEED:g}, {MAX_SPEED:g}] m/s")
         return GuardedMove(d / np.linalg.norm(d), float(distance), float(speed))
 
     def _run(self, move: GuardedMove) -> tuple[FloatArray, float, bool, bool, dict[str, Any]]:
@@ -759,64 +599,6 @@ class GuardedMoveEnv(gym.Env[FloatArray, Any], EzPickle):
         for name in self._reward_names:
             out.setdefault(name, 0.0)
         return out
-
-
-def _checked_distance_range(value: Any) -> tuple[float, float]:
-    """``stage_handle_distance`` as (low, high) m.
-
-    Raises:
-        ValueError: not two finite numbers with 0 <= low <= high.
-    """
-    try:
-        lo, hi = (float(v) for v in value)
-    except (TypeError, ValueError):
-        raise ValueError(f"stage_handle_distance={value!r} must be (low, high) in m") from None
-    if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 <= lo <= hi):
-        raise ValueError(f"stage_handle_distance={value!r} must be (low, high) m with 0 <= low <= high")
-    return lo, hi
-
-
-def _own_start_probs() -> FloatArray:
-    """Start stage probabilities with every start the task's own."""
-    probs = np.zeros(len(START_STAGES))
-    probs[-1] = 1.0
-    return probs
-
-
-def decode_action(action: Any, action_mode: str, max_distance: float) -> GuardedMove:
-    """The :class:`GuardedMove` of an action of the guarded envs' ``action_mode`` space.
-
-    Raises:
-        ValueError: a wrong shape, a non-finite component or an index out of range (named).
-    """
-    arr = np.asarray(action)
-    if action_mode == "discrete":
-        shape = (2,)
-        if arr.shape != shape:
-            raise ValueError(f"action shape {arr.shape} does not match the action space's {shape}")
-        if not np.all(np.isfinite(arr.astype(np.float64))):
-            raise ValueError(f"action {arr.tolist()} has a non-finite component")
-        idx = arr.astype(np.int64)
-        nvec = np.array([len(DIRECTIONS), len(DISTANCES)])
-        if not np.array_equal(idx, arr) or np.any(idx < 0) or np.any(idx >= nvec):
-            raise ValueError(
-                f"action {arr.tolist()} must be integers with 0 <= a[i] < {nvec.tolist()} "
-                "(direction, distance)"
-            )
-        speed = SPEEDS[0] if DIRECTION_NAMES[idx[0]] in TOUCH_DIRECTIONS else SPEEDS[1]
-        return GuardedMove(DIRECTIONS[idx[0]].copy(), DISTANCES[idx[1]], speed)
-    arr = arr.astype(np.float64)
-    if arr.shape != (5,):
-        raise ValueError(f"action shape {arr.shape} does not match the action space's (5,)")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"action {arr.tolist()} has a non-finite component")
-    a = np.clip(arr, -1.0, 1.0)
-    log_lo, log_hi = math.log(_MIN_DISTANCE), math.log(max_distance)
-    distance = math.exp(log_lo + 0.5 * (a[3] + 1.0) * (log_hi - log_lo))
-    speed = _MIN_SPEED + 0.5 * (a[4] + 1.0) * (_MAX_SPEED - _MIN_SPEED)
-    norm = float(np.linalg.norm(a[:3]))
-    direction = a[:3] / norm if norm > 1e-6 else np.zeros(3)
-    return GuardedMove(direction, distance, speed)
 
 
 def _checked_box(
