@@ -68,13 +68,18 @@ class BodyController:
         self.body.reset(np.eye(4))
         self.gait.reset(self.geometry.home_feet_rcs)
 
-    def plan(self, action: FloatArray, ticks: int, *, in_contact: bool = False) -> StepPlan:
+    def plan(
+        self, action: FloatArray, ticks: int, *, in_contact: bool = False, loaded: bool = False
+    ) -> StepPlan:
         """Plan ``ticks`` control periods under ``action`` and commit the controller state.
 
-        ``in_contact`` (the tool is pressed against something) keeps the feet planted.
+        ``in_contact`` (the tool is pressed against something) keeps the feet planted; ``loaded``
+        (the tool force above the gait's hold) keeps a swinging tripod in the air.
         """
         poses, velocities = self.body.rollout(action, ticks)
-        feet, stance = self.gait.plan(self.body.pose, self.body.velocity, ticks, self.dt, hold=in_contact)
+        feet, stance = self.gait.plan(
+            self.body.pose, self.body.velocity, ticks, self.dt, hold=in_contact, loaded=loaded
+        )
         lengths, ok = kinematics.inverse_kinematics_batch(poses, feet, geometry=self.geometry)
         limited = np.count_nonzero(ok) != len(ok)
         if limited:

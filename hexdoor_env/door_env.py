@@ -77,9 +77,9 @@ _GRAVITY_WORLD_Z = -9.81  # m/s^2, the world's gravity is (0, 0, -9.81)
 _Force = tuple[float, float, float]  # a force 3-vector as Python floats
 _SETTLE_TICKS = 300  # 0.3 s of standing before the episode starts
 _FALL_TILT = math.radians(30.0)  # rad, a body tilted further has fallen
-#: N, tool force above which no tripod lifts (``gait_contact_force``): the robot's push, ``ROBOT_PUSH_FORCE``,
-#: so the legs still step while the tool holds open the stiffest leaf the robot can open, and a door that
-#: needs more stalls the walk (measurements: docs/expert_parameters.md#env-constants).
+#: N, tool force above which no tripod lifts or lands (``gait_contact_force``): the robot's push,
+#: ``ROBOT_PUSH_FORCE``, so the legs still step while the tool holds open the stiffest leaf the robot
+#: can open, and a door that needs more stalls the walk (docs/expert_parameters.md#env-constants).
 DEFAULT_GAIT_CONTACT_FORCE = ROBOT_PUSH_FORCE
 #: N, the default ``leaf_force_limit``: a pull door's leaf pressing on one of the robot's geoms that
 #: the F/T sensor does not carry (deck, cabinet, skirt, a leg's struts or U joints) with more than
@@ -224,7 +224,7 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
     | render_mode | None | "rgb_array" or "human" (MuJoCo's passive viewer; needs a display) |
     | width, height, camera, shadows | 640, 480, "front", True | rendering |
     | touch_force_rise | 25.0 | N, tool-force rise within a step that stops the body (None: off) |
-    | gait_contact_force | 100.0 | N, tool force above which no tripod lifts (``ROBOT_PUSH_FORCE``) |
+    | gait_contact_force | 100.0 | N, tool force above which no tripod lifts or lands (``ROBOT_PUSH_FORCE``) |
     | geometry | DEFAULT_GEOMETRY | robot dimensions |
     | stop_action | False | a 7th action component, the safe stop (see Action Space) |
 
@@ -395,11 +395,9 @@ class HexDoorEnv(gym.Env[FloatArray, NDArray[np.float32]], EzPickle):
         if self._declared_blocked:
             return self._finish_blocked()
         fx, fy, fz = self._last_wrench[:3].tolist()
-        in_contact = (
-            math.sqrt(fx * fx + fy * fy + fz * fz) > self.gait_contact_force
-            or self._steps - self._last_touch_step <= _GAIT_TOUCH_COOLDOWN_STEPS
-        )
-        plan = self.controller.plan(act, self.frame_skip, in_contact=in_contact)
+        loaded = math.sqrt(fx * fx + fy * fy + fz * fz) > self.gait_contact_force
+        in_contact = loaded or self._steps - self._last_touch_step <= _GAIT_TOUCH_COOLDOWN_STEPS
+        plan = self.controller.plan(act, self.frame_skip, in_contact=in_contact, loaded=loaded)
         reason, raw_peak, touched = self._run_ticks(physics, plan)
         step_peak = self._true_tool_force(raw_peak)
         self._steps += 1

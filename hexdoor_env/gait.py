@@ -26,7 +26,10 @@ passes ``hold=True`` when the measured tool force exceeds its
 by a millimetre or two, which a stiff contact turns into hundreds of newtons.
 (A robot holding a door with a stiff closer open must still step: at 30 N the
 ``wide`` suite's walk-throughs timed out, at 50 N that of its stiffest closer, and at 65 N
-those of two ``envelope`` doors that need 94-98 N.)  Only one tripod
+those of two ``envelope`` doors that need 94-98 N.)  For the same reason a tripod already
+in the air does not land while the tool force is above ``gait_contact_force`` (``loaded``):
+it eases into a wait high on its arc (``HOVER_PROGRESS``) and lands once the force is below
+it again.  Only one tripod
 is ever in the air, so at least three feet always stand.  The
 gait knows only commanded quantities (odometry); it reads nothing from the
 simulator.  While a tripod swings the body keeps following the action; the
@@ -60,6 +63,16 @@ _TRIPOD_TUPLES = tuple(tuple(legs) for legs in _TRIPOD_LISTS)  # the same, for t
 #: quarter, top and three quarters (the highest lift is at 0.5), where a body low over its
 #: feet needs chains shorter than their strokes.
 _SWING_CHECKS = np.array([0.35, 0.5, 0.65])
+#: A swing waits in the air while the tool is loaded (``loaded``: the tool force above the env's
+#: ``gait_contact_force``), so that its tripod lands only under a tool force the stance takes
+#: without a jolt: under a 110-130 N push the stance tripod sags and pitches, the landing feet
+#: meet the floor early and the tool's force rose by 120 N in 6 ms (``docs/expert_parameters.md``).
+#: The wait is at this share of the swing (the arc's descent, the foot a third of its lift up).
+HOVER_PROGRESS = 0.68
+#: s, time constant of the swing clock's slow-down into the wait and of its speed-up out of it:
+#: the foot stops and starts smoothly (an abrupt stop at mid-arc shook the stance by 70 N).
+HOVER_EASE = 0.03
+
 #: Lifts a swing tries, as shares of ``swing_height``, highest first: a body low over its feet
 #: steps lower (on the flat floor a centimetre clears it) rather than not at all.
 _SWING_LIFTS = (1.0, 0.5, 0.25)
@@ -179,6 +192,8 @@ class TripodGait:
         self.swings_refused = 0  # swings not started because even the lowest was out of reach
         self.swing_lift = self.params.swing_height  # m, the lift of the current (or last) swing
         self._just_landed = -1
+        self._clock_rate = 1.0  # the swing clock's speed (1: real time; below 1: easing into a wait)
+        self._eased: tuple[float, float] | None = None  # the planned step's clock and rate at its end
 
     def _feet_array(self) -> FloatArray:
         """``feet`` as float64 and C-contiguous, as the kernels and the reference take it.
@@ -324,16 +339,28 @@ class TripodGait:
 
     # -- per-tick targets -----------------------------------------------------
     def plan(
-        self, pose: FloatArray, velocity: FloatArray, ticks: int, dt: float, *, hold: bool = False
+        self,
+        pose: FloatArray,
+        velocity: FloatArray,
+        ticks: int,
+        dt: float,
+        *,
+        hold: bool = False,
+        loaded: bool = False,
     ) -> tuple[FloatArray, BoolArray]:
         """Foot targets and stance flags for the next ``ticks`` control periods.
 
         Decides first whether a tripod lifts (see the module docstring; never while
         ``hold`` is true), then returns ``(feet, stance)`` of shapes (ticks, 6, 3) and
-        (ticks, 6).  The gait's state is advanced by :meth:`advance`.
+        (ticks, 6).  A swing under ``loaded`` (the tool force above the env's
+        ``gait_contact_force``) that has not reached ``HOVER_PROGRESS`` eases into a wait there
+        (see :meth:`_eased_clock`).  The gait's state is advanced by :meth:`advance`.
         """
         if self.swing_tripod < 0 and not hold:
             self._maybe_start_swing(pose, velocity)
+        self._eased = None
+        if self.swing_tripod >= 0 and (loaded or self._clock_rate < 1.0):
+            self._eased = self._eased_clock(ticks, dt, wait=loaded)
         kernels = fastpath.kernels
         if kernels is not None:  # the same arrays, filled in C
             feet = np.empty((ticks, 6, 3))
@@ -363,6 +390,8 @@ class TripodGait:
         Every swing passes through the same elapsed times, so the profiles are cached by them:
         after the first swing no step computes one.
         """
+        if self._eased is not None:
+            return self._profile(self._eased_times, self.swing_lift)
         key = (self.swing_elapsed, ticks, dt, self.swing_lift)
         entry = self._profiles.get(key)
         if entry is None:
@@ -375,16 +404,48 @@ class TripodGait:
             self._profiles[key] = entry
         return entry
 
+    def _profile(self, t: FloatArray, lift: float) -> tuple[FloatArray, FloatArray, BoolArray]:
+        """:func:`swing_profile` and the landed flags at the swing times ``t`` (s)."""
+        s = np.minimum(np.maximum(t / self.params.swing_duration, 0.0), 1.0)
+        blend, lifted = swing_profile(s, lift)
+        return blend, lifted, s >= 1.0
+
+    def _eased_clock(self, ticks: int, dt: float, *, wait: bool) -> tuple[float, float]:
+        """The swing clock over the next ``ticks`` ticks when it waits or comes out of a wait.
+
+        Per tick the clock's rate moves toward 1 by at most ``dt / HOVER_EASE``, and while
+        ``wait`` is true and the clock is short of the wait's time ``h`` it is at most
+        ``(h - t) / HOVER_EASE``, so that the clock nears ``h`` without passing it.  A swing past
+        ``h`` when the wait begins lands as planned.  Keeps the tick times in ``_eased_times``;
+        returns the clock and its rate after the last tick.
+        """
+        h = HOVER_PROGRESS * self.params.swing_duration
+        t, rate = self.swing_elapsed, self._clock_rate
+        wait = wait and t < h
+        times = np.empty(ticks)
+        for k in range(ticks):
+            rate = min(1.0, rate + dt / HOVER_EASE)
+            if wait:
+                rate = min(rate, max(0.0, (h - t) / HOVER_EASE))
+            t += rate * dt
+            times[k] = t
+        self._eased_times = times
+        return t, rate
+
     def advance(self, ticks: int, dt: float) -> None:
         """Advance the gait's clock by ``ticks`` control periods."""
         if self.swing_tripod < 0:
             return
-        self.swing_elapsed += ticks * dt
+        if self._eased is not None:
+            self.swing_elapsed, self._clock_rate = self._eased
+        else:
+            self.swing_elapsed += ticks * dt
         if self.swing_elapsed >= self.params.swing_duration - 1e-12:
             self.feet = self.swing_to.copy()
             self._just_landed = self.swing_tripod
             self.swing_tripod = -1
             self.swing_elapsed = 0.0
+            self._clock_rate = 1.0
             self.steps_taken += 1
 
     def phase_features(self) -> FloatArray:
