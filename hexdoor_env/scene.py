@@ -49,6 +49,10 @@ TIMESTEP = 0.001  # s, the paper's 1 ms control period
 FRICTION_CONE = "elliptic"
 IMPRATIO = 5.0  # friction-to-normal impedance ratio of every contact
 WALL_THICKNESS = 0.16  # m
+#: m, the wall's extent either side of the doorway's centre: past every start the scenario accepts
+#: (the robot 1.5 m off the centre of a 2 m door, yawed 45 deg, 1 m from it: its tool meets the
+#: wall within 2.8 m of the centre), so that a robot facing the wall beside the door touches it.
+WALL_HALF_LENGTH = 5.0
 LEAF_THICKNESS = 0.04  # m
 DOOR_GAP = 0.003  # m, clearance between leaf and jamb (each side, and the top)
 FLOOR_GAP = 0.010  # m, clearance under the leaf
@@ -349,7 +353,7 @@ class _SceneWriter:
         d = self.d
         half_open = d.door_width / 2 + DOOR_GAP
         open_h = d.door_height + FLOOR_GAP + DOOR_GAP
-        wall_half_len = 2.5
+        wall_half_len = WALL_HALF_LENGTH
         side_len = wall_half_len - half_open
         wx = WALL_THICKNESS / 2
         wall_h = open_h + 0.6

@@ -56,7 +56,7 @@ class ExpertParams:
     swing_slow_steps: int = 3
     # 1/s, how fast the ``fast_for`` stretch of a guarded move slows to its speed before it ends.
     fast_slowdown_gain: float = 2.0
-    first_touch_max: float = 1.2  # m, give up finding the door after this forward travel
+    first_touch_max: float = 1.5  # m, give up finding the door after this forward travel
     # |F| above ``guard_force`` for ``guard_steps`` steps in a row ends a free or guarded move with
     # a safe stop (unexpected_contact): a contact the move does not expect or its pulse axis does
     # not see.
