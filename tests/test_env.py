@@ -16,6 +16,7 @@ import pytest
 
 import hexdoor_env  # noqa: F401  (registers HexDoor-v0)
 from hexdoor_env.door_env import OBSERVATION_SIZE, HexDoorEnv
+from policies.expert_params import ExpertParams
 
 STRAIGHT = {"door_yaw_deg": 0.0, "lateral_offset": 0.0, "ft_noise_std": 0.0, "handle_side": "right"}
 FORWARD = np.array([0.0, 0.0, -1.0, 0.0, 0.0, 0.0])  # -Z_R is forward
@@ -343,3 +344,35 @@ def test_record_video_wrapper_records_frames(tmp_path) -> None:  # type: ignore[
     wrapped.close()
     videos = list(tmp_path.glob("*.mp4"))
     assert videos and videos[0].stat().st_size > 0
+
+
+@pytest.mark.parametrize("side", [-1.0, 1.0])
+def test_every_accepted_start_faces_the_wall_within_the_experts_first_touch(side: float) -> None:
+    # The farthest start the scenario accepts: 1.5 m off the centre of a 2 m door, 1 m from it,
+    # yawed 45 deg away from the door.  Its heading meets the door plane on the wall (not past
+    # its end), and within the expert's first touch (touch A goes forward up to first_touch_max).
+    env = make()
+    env.reset(
+        seed=0,
+        options={
+            "scenario": {
+                **STRAIGHT,
+                "door_width": 2.0,
+                "door_distance": 1.0,
+                "lateral_offset": 1.5 * side,
+                "door_yaw_deg": 45.0 * side,  # counter-clockwise: to the left (+y) for side +1
+            }
+        },
+    )
+    model = env.physics.model
+    tip = env.physics.data.site_xpos[env.physics.tool_tip_site_id]  # world: x toward the door, y left
+    q = env.physics.data.qpos[3:7]
+    yaw = 2.0 * np.arctan2(q[3], q[0])
+    heading = np.array([np.cos(yaw), np.sin(yaw)])
+    travel = -tip[0] / heading[0]  # along the heading to the plane x = 0
+    meets = tip[1] + travel * heading[1]
+    wall = model.geom("wall_left" if side > 0 else "wall_right")
+    wall_end = abs(wall.pos[1]) + wall.size[1]
+    assert abs(meets) > 1.0 + 0.5  # beside the door: the wall, not the leaf
+    assert abs(meets) < wall_end - 0.5
+    assert travel < ExpertParams().first_touch_max

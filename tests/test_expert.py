@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import hexdoor_env  # noqa: F401
+from hexdoor_env import scene
 from hexdoor_env.scenario import Scenario
 from policies.expert import ExpertParams, ExpertPolicy
 
@@ -501,11 +502,16 @@ def test_a_handle_the_first_pass_misses_is_found_by_a_later_pass_and_opened(
 
 
 @pytest.mark.slow
-def test_a_search_past_the_walls_end_turns_to_the_other_side_and_an_outer_pass_finds_the_handle() -> None:
-    # A 1.0 m door with the robot 1.5 m to its left, in front of the wall: the handle is 1.94 m to
-    # the right.  Searching left, the far pass (the second: the first met nothing) touches
-    # nothing past the wall's end (2.5 m from the door's centre); the left is searched out, and
-    # the outer pass (1.35-2.5 m, the third) goes on on the right alone and finds the handle.
+def test_a_search_past_the_walls_end_turns_to_the_other_side_and_an_outer_pass_finds_the_handle(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # A 1.0 m door with the robot 1.5 m to its left, in front of a wall that ends 2.5 m from the
+    # door's centre (the scene's wall reaches 5 m; a shorter one stands for a wall's end or an
+    # opening beside the door): the handle is 1.94 m to the right.  Searching left, the far pass
+    # (the second: the first met nothing) touches nothing past the wall's end; the left is
+    # searched out, and the outer pass (1.35-2.5 m, the third) goes on on the right alone and
+    # finds the handle.
+    monkeypatch.setattr(scene, "WALL_HALF_LENGTH", 2.5)
     scenario = {
         **NOISELESS,
         "door_yaw_deg": 0.0,
