@@ -10,6 +10,7 @@ import pytest
 
 import hexdoor_env  # noqa: F401
 from hexdoor_env import scene
+from eval.episode import run_episode
 from hexdoor_env.scenario import Scenario
 from policies.expert import ExpertParams, ExpertPolicy
 
@@ -793,3 +794,23 @@ def test_a_neck_met_from_the_side_its_lever_does_not_point_to_is_found_again_fro
     assert expert.estimates["search_passes"] == 1
     _, handle_err = _errors(result)
     assert handle_err < 10.0
+
+
+@pytest.mark.integration
+def test_a_walk_through_against_a_stiff_damper_lands_its_swings_below_the_force_limit() -> None:
+    # envelope seed 54: a 69 N door on a 463 N m s/rad damper.  The walk-through pushes 124-127 N
+    # while a tripod swings; landing under that load raised the tool force to 250.5 N in 6 ms
+    # (force_limit).  The gait now keeps the tripod in the air until the force is below its hold.
+    record = run_episode("expert", "envelope", 54)
+    assert record["outcome"] == "success", record["outcome"]
+    assert record["peak_tool_force_by_phase_n"]["walk_through"] < 200.0
+
+
+@pytest.mark.integration
+def test_a_start_beside_the_door_touches_the_wall_and_searches_along_it_to_the_handle() -> None:
+    # envelope seed 92: 1.39 m off the centre of a 1.59 m door, yawed -41.6 deg away from it.  The
+    # first touch meets the wall 2.67 m from the door's centre (the wall once ended at 2.5 m and
+    # the episode stopped door_not_found), and the handle search along it finds the handle.
+    record = run_episode("expert", "envelope", 92)
+    assert record["outcome"] == "success", record["outcome"]
+    assert record["handle_error_mm"] < 10.0
