@@ -19,6 +19,7 @@ import pytest
 
 from hexdoor_env import DEFAULT_GEOMETRY
 from hexdoor_env import constants as C
+from hexdoor_env import scene
 from hexdoor_env.physics import HexdoorPhysics
 from hexdoor_env.scenario import (
     ROBOT_PUSH_FORCE,
@@ -332,7 +333,10 @@ PUSH_XML_SHA256 = {
 
 
 @pytest.mark.parametrize("case", PUSH_XML_SHA256)
-def test_a_push_door_writes_the_same_xml_as_before(case: str) -> None:
+def test_a_push_door_writes_the_same_xml_as_before(case: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    # The wall was 2.5 m either side then (it is 5 m since, WALL_HALF_LENGTH): with that wall the
+    # XML must be byte for byte the old one.
+    monkeypatch.setattr(scene, "WALL_HALF_LENGTH", 2.5)
     door, digest = PUSH_XML_SHA256[case]
     for xml in (
         scene_xml(**door),  # type: ignore[arg-type]
