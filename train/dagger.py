@@ -178,19 +178,8 @@ def _clone_data(run_dir: Path) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
     return obs, actions, config
 
 
-def run_dagger(config: DaggerConfig) -> DaggerResult:
-    """DAgger from the clone in ``config.init``; see the module docstring for what it writes.
-
-    Raises:
-        ValueError: a bad setting, a clone that is not a BC run, or one trained on another env.
-        FileNotFoundError: no clone there.
-    """
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.vec_env import VecNormalize
-
-    from train.bc import LOSS_FILE, fit_actor
-    from train.trainer import _plain, _register_envs, _versions, next_run_dir
-
+def _check(config: DaggerConfig) -> Path:
+    """The settings' ranges and the clone's folder; returns the folder."""
     if config.iterations < 1 or config.episodes < 1 or config.epochs < 1 or config.workers < 1:
         raise ValueError(
             f"need iterations, episodes, epochs and workers >= 1 (got {config.iterations}, "
@@ -199,28 +188,28 @@ def run_dagger(config: DaggerConfig) -> DaggerResult:
     if not 0.0 <= config.beta <= 1.0:
         raise ValueError(f"beta={config.beta!r} must be in [0, 1]")
     init = Path(config.init)
-    model_zip, norm_pkl = init / "best_model.zip", init / "vecnormalize.pkl"
-    if not model_zip.is_file() or not norm_pkl.is_file():
+    if not (init / "best_model.zip").is_file() or not (init / "vecnormalize.pkl").is_file():
         raise FileNotFoundError(f"--init {init}: needs best_model.zip and vecnormalize.pkl (a BC run folder)")
-    _register_envs()
-    obs, actions, clone_config = _clone_data(init)
+    return init
+
+
+def _checked_clone_config(config: DaggerConfig, clone_config: dict[str, Any], init: Path) -> None:
+    """The clone must be a PPO-target clone of ``config.env_id``."""
     if clone_config.get("env_id") != config.env_id:
         trained_on = clone_config.get("env_id")
         raise ValueError(f"the clone {init} was trained on {trained_on!r}, not {config.env_id!r}")
     if clone_config.get("bc_target", "ppo") != "ppo":
         raise ValueError("DAgger continues a PPO-target clone (--bc-target ppo)")
-    env_kwargs = {**(clone_config.get("env_kwargs") or {}), **config.extra_env_kwargs}
-    import torch
 
-    # One thread: on a machine whose cores also run roll-outs or training, torch's thread pool
-    # waits on descheduled threads (measured beside a PPO run on 2 cores: 116 s an epoch of 107k
-    # samples with the default, 2.5-3 s with one thread).
-    torch.set_num_threads(1)
-    model = PPO.load(model_zip, device="cpu")
-    with norm_pkl.open("rb") as f:
-        norm: VecNormalize = pickle.load(f)
+
+def _start_run_folder(
+    config: DaggerConfig, init: Path, clone_config: dict[str, Any], env_kwargs: dict[str, Any]
+) -> Path:
+    """A new run folder with the clone's VecNormalize statistics, the command and the config."""
+    from train.trainer import _plain, _versions, next_run_dir
+
     run_dir = next_run_dir(config.log_folder, "dagger", config.env_id)
-    (run_dir / "vecnormalize.pkl").write_bytes(norm_pkl.read_bytes())
+    (run_dir / "vecnormalize.pkl").write_bytes((init / "vecnormalize.pkl").read_bytes())
     (run_dir / "command.txt").write_text(shlex.join(config.command or sys.argv) + "\n", encoding="utf-8")
     resolved = {
         "algo": "dagger",
@@ -236,6 +225,56 @@ def run_dagger(config: DaggerConfig) -> DaggerResult:
         "versions": _versions(),
     }
     (run_dir / "config.yml").write_text(yaml.safe_dump(_plain(resolved), sort_keys=False), encoding="utf-8")
+    return run_dir
+
+
+def _iteration_jobs(
+    config: DaggerConfig, it: int, model_path: Path, env_kwargs: dict[str, Any], beta: float
+) -> list[dict[str, Any]]:
+    """The roll-outs of iteration ``it`` (1-based): one job per episode, seeds in a block per iteration."""
+    return [
+        {
+            "model": str(model_path),
+            "env_id": config.env_id,
+            "env_kwargs": env_kwargs,
+            "suite": config.suite,
+            "seed": config.seed + (it - 1) * config.episodes + j,
+            "beta": beta,
+            "max_steps": config.max_steps,
+            "labeller": config.labeller,
+        }
+        for j in range(config.episodes)
+    ]
+
+
+def run_dagger(config: DaggerConfig) -> DaggerResult:
+    """DAgger from the clone in ``config.init``; see the module docstring for what it writes.
+
+    Raises:
+        ValueError: a bad setting, a clone that is not a BC run, or one trained on another env.
+        FileNotFoundError: no clone there.
+    """
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from train.bc import LOSS_FILE, fit_actor
+    from train.trainer import _register_envs
+
+    init = _check(config)
+    _register_envs()
+    obs, actions, clone_config = _clone_data(init)
+    _checked_clone_config(config, clone_config, init)
+    env_kwargs = {**(clone_config.get("env_kwargs") or {}), **config.extra_env_kwargs}
+    import torch
+
+    # One thread: on a machine whose cores also run roll-outs or training, torch's thread pool
+    # waits on descheduled threads (measured beside a PPO run on 2 cores: 116 s an epoch of 107k
+    # samples with the default, 2.5-3 s with one thread).
+    torch.set_num_threads(1)
+    model = PPO.load(init / "best_model.zip", device="cpu")
+    with (init / "vecnormalize.pkl").open("rb") as f:
+        norm: VecNormalize = pickle.load(f)
+    run_dir = _start_run_folder(config, init, clone_config, env_kwargs)
     current = run_dir / "best_model.zip"
     model.save(current)
     all_obs, all_act = [obs], [np.asarray(actions, dtype=np.float32)]
@@ -246,20 +285,7 @@ def run_dagger(config: DaggerConfig) -> DaggerResult:
         writer.writerow(_COLUMNS)
         for it in range(1, config.iterations + 1):
             beta = config.beta * 0.5 ** (it - 1)
-            jobs = [
-                {
-                    "model": str(current),
-                    "env_id": config.env_id,
-                    "env_kwargs": env_kwargs,
-                    "suite": config.suite,
-                    "seed": config.seed + (it - 1) * config.episodes + j,
-                    "beta": beta,
-                    "max_steps": config.max_steps,
-                    "labeller": config.labeller,
-                }
-                for j in range(config.episodes)
-            ]
-            results = _roll_outs(jobs, config.workers)
+            results = _roll_outs(_iteration_jobs(config, it, current, env_kwargs, beta), config.workers)
             wins = sum(r["success"] for r in results)
             successes.append(wins)
             all_obs += [r["obs"] for r in results if r["steps"]]
