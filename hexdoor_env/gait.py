@@ -193,7 +193,9 @@ class TripodGait:
         self.swing_lift = self.params.swing_height  # m, the lift of the current (or last) swing
         self._just_landed = -1
         self._clock_rate = 1.0  # the swing clock's speed (1: real time; below 1: easing into a wait)
-        self._eased: tuple[float, float] | None = None  # the planned step's clock and rate at its end
+        # The planned step's swing times (one per tick) and the clock's rate at its end, while the
+        # clock waits or comes out of a wait; None: the clock runs in real time.
+        self._eased: tuple[FloatArray, float] | None = None
 
     def _feet_array(self) -> FloatArray:
         """``feet`` as float64 and C-contiguous, as the kernels and the reference take it.
@@ -391,14 +393,11 @@ class TripodGait:
         after the first swing no step computes one.
         """
         if self._eased is not None:
-            return self._profile(self._eased_times, self.swing_lift)
+            return self._profile(self._eased[0], self.swing_lift)
         key = (self.swing_elapsed, ticks, dt, self.swing_lift)
         entry = self._profiles.get(key)
         if entry is None:
-            t = self.swing_elapsed + dt * np.arange(1, ticks + 1)
-            s = np.minimum(np.maximum(t / self.params.swing_duration, 0.0), 1.0)
-            blend, lift = swing_profile(s, self.swing_lift)
-            entry = (blend, lift, s >= 1.0)
+            entry = self._profile(self.swing_elapsed + dt * np.arange(1, ticks + 1), self.swing_lift)
             if len(self._profiles) > 4096:  # odd tick counts or clocks: do not grow without bound
                 self._profiles.clear()
             self._profiles[key] = entry
@@ -410,14 +409,14 @@ class TripodGait:
         blend, lifted = swing_profile(s, lift)
         return blend, lifted, s >= 1.0
 
-    def _eased_clock(self, ticks: int, dt: float, *, wait: bool) -> tuple[float, float]:
+    def _eased_clock(self, ticks: int, dt: float, *, wait: bool) -> tuple[FloatArray, float]:
         """The swing clock over the next ``ticks`` ticks when it waits or comes out of a wait.
 
         Per tick the clock's rate moves toward 1 by at most ``dt / HOVER_EASE``, and while
         ``wait`` is true and the clock is short of the wait's time ``h`` it is at most
         ``(h - t) / HOVER_EASE``, so that the clock nears ``h`` without passing it.  A swing past
-        ``h`` when the wait begins lands as planned.  Keeps the tick times in ``_eased_times``;
-        returns the clock and its rate after the last tick.
+        ``h`` when the wait begins lands as planned.  Returns the clock at each tick and its rate
+        after the last one.
         """
         h = HOVER_PROGRESS * self.params.swing_duration
         t, rate = self.swing_elapsed, self._clock_rate
@@ -429,15 +428,15 @@ class TripodGait:
                 rate = min(rate, max(0.0, (h - t) / HOVER_EASE))
             t += rate * dt
             times[k] = t
-        self._eased_times = times
-        return t, rate
+        return times, rate
 
     def advance(self, ticks: int, dt: float) -> None:
         """Advance the gait's clock by ``ticks`` control periods."""
         if self.swing_tripod < 0:
             return
         if self._eased is not None:
-            self.swing_elapsed, self._clock_rate = self._eased
+            times, self._clock_rate = self._eased
+            self.swing_elapsed = float(times[-1])
         else:
             self.swing_elapsed += ticks * dt
         if self.swing_elapsed >= self.params.swing_duration - 1e-12:
